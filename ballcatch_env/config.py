@@ -1,0 +1,177 @@
+"""Configuration of the quadrotor-ball system: one frozen, validated dataclass.
+
+Every physical parameter of the project lives here, with its unit. The env, the
+controllers' model and the benchmarks all read it, so a value changed here changes
+everywhere at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+__all__ = ["BallCatchConfig", "CONSTRAINT_PRESETS", "DYNAMICS"]
+
+CONSTRAINT_PRESETS = ("physical", "paper")
+DYNAMICS = ("linear", "nonlinear")
+_RANGE_FIELDS = ("p_z0_range", "p_x0_range", "p_y0_range", "v_bz_range")
+
+
+@dataclass(frozen=True)
+class BallCatchConfig:
+    """Parameters of the relative quadrotor-ball system and of the episode.
+
+    All fields are keyword arguments of ``gym.make("BallCatch-v0", ...)``.
+
+    Parameters
+    ----------
+    dt : float
+        Control step in s (the MPC's discretization step; paper eq. 7 with units).
+    gravity : float
+        Gravitational acceleration g in m/s^2 (enters the hover linearization g*theta).
+    thrust_max : float
+        Upper bound f_max of the mass-normalized thrust f, in m/s^2.
+    body_rate_max : float
+        Bound on |w_theta| and |w_phi| in rad/s (eq. 16b-c).
+    tilt_max : float
+        Bound on |theta| and |phi| in rad (eq. 15c-d), a state constraint.
+    v_max : float
+        Bound on the relative horizontal speeds |v_x|, |v_y| in m/s (eq. 15a-b).
+    constraints : {"physical", "paper"}
+        ``"physical"``: 0 <= f <= f_max (rotors cannot pull). ``"paper"``: eq. 16a as
+        literally as a finite actuator box allows, -f_max <= f <= f_max.
+    dynamics : {"linear", "nonlinear"}
+        Plant of the env. ``"linear"``: the paper's Euler model x+ = A x + B u (eq. 7).
+        ``"nonlinear"``: relative acceleration f * R(theta, phi) e3 (eq. 3, yaw 0),
+        angles integrating the rates, RK4 at ``plant_dt``, inputs held over ``dt``.
+        The controllers' model is the linear one either way.
+    plant_dt : float
+        RK4 sub-step of the nonlinear plant in s; ``dt`` is split into
+        ``ceil(dt / plant_dt)`` equal sub-steps.
+    catch_radius : float
+        The ball counts as caught when the relative distance falls to this (m).
+    episode_duration : float
+        Episode length in s; the episode truncates after ``round(duration / dt)`` steps.
+    p_z0_range, p_x0_range, p_y0_range : tuple of float
+        (low, high) in m from which the initial relative position is drawn uniformly.
+    v_bz_range : tuple of float
+        (low, high) in m/s for the ball's absolute initial vertical speed (up positive).
+    obs_noise_std : float
+        Standard deviation of additive Gaussian observation noise (physical units).
+    position_limit : float
+        Failure bound: |p_i| > position_limit (m) terminates the episode.
+    velocity_limit : float
+        Failure bound: |v_i| > velocity_limit (m/s) terminates the episode.
+    angle_limit : float
+        Failure bound: |theta| or |phi| > angle_limit (rad) terminates the episode.
+    catch_bonus : float
+        Reward added on a catch.
+    failure_penalty : float
+        Reward subtracted when the failure bound terminates the episode.
+    velocity_cost : float
+        Weight of the relative speed in the per-step cost (s); see the env's reward.
+    """
+
+    dt: float = 0.05
+    gravity: float = 9.81
+    thrust_max: float = 30.0
+    body_rate_max: float = 3.0
+    tilt_max: float = math.pi / 6
+    v_max: float = 6.0
+    constraints: str = "physical"
+    dynamics: str = "linear"
+    plant_dt: float = 0.01
+    catch_radius: float = 0.1
+    episode_duration: float = 1.5
+    p_z0_range: tuple[float, float] = (-2.0, 2.0)
+    p_x0_range: tuple[float, float] = (-2.0, 2.0)
+    p_y0_range: tuple[float, float] = (-0.5, 0.5)
+    v_bz_range: tuple[float, float] = (-2.0, 6.0)
+    obs_noise_std: float = 0.0
+    position_limit: float = 20.0
+    velocity_limit: float = 40.0
+    angle_limit: float = math.pi / 2
+    catch_bonus: float = 10.0
+    failure_penalty: float = 10.0
+    velocity_cost: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _RANGE_FIELDS:
+                self._check_range(f.name, value)
+            elif f.name in ("constraints", "dynamics"):
+                allowed = CONSTRAINT_PRESETS if f.name == "constraints" else DYNAMICS
+                if value not in allowed:
+                    raise ValueError(f"{f.name} must be one of {allowed}, got {value!r}")
+            else:
+                self._check_number(f.name, value)
+        positive = ("dt", "gravity", "thrust_max", "body_rate_max", "tilt_max", "v_max",
+                    "plant_dt", "catch_radius", "episode_duration", "position_limit",
+                    "velocity_limit", "angle_limit")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("obs_noise_std", "catch_bonus", "failure_penalty", "velocity_cost"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.tilt_max >= self.angle_limit:
+            raise ValueError(
+                f"tilt_max ({self.tilt_max}) must be below angle_limit ({self.angle_limit})"
+            )
+        if self.max_episode_steps < 1:
+            raise ValueError(
+                f"episode_duration ({self.episode_duration}) must cover at least one dt ({self.dt})"
+            )
+        if self.tilt_max >= math.pi / 2:
+            raise ValueError(f"tilt_max must be below pi/2, got {self.tilt_max}")
+        for name, limit in (("p_z0_range", self.position_limit),
+                            ("p_x0_range", self.position_limit),
+                            ("p_y0_range", self.position_limit),
+                            ("v_bz_range", self.velocity_limit)):
+            if max(abs(v) for v in getattr(self, name)) > limit:
+                raise ValueError(f"{name} {getattr(self, name)} reaches past the failure bound {limit}")
+
+    @staticmethod
+    def _check_number(name: str, value: Any) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+
+    def _check_range(self, name: str, value: Any) -> None:
+        if not isinstance(value, (tuple, list)) or len(value) != 2:
+            raise TypeError(f"{name} must be a (low, high) pair, got {value!r}")
+        for v in value:
+            self._check_number(name, v)
+        if value[0] > value[1]:
+            raise ValueError(f"{name} must have low <= high, got {tuple(value)}")
+        # Normalize lists to tuples so the frozen config stays hashable.
+        object.__setattr__(self, name, (float(value[0]), float(value[1])))
+
+    @property
+    def thrust_min(self) -> float:
+        """Lower thrust bound implied by the ``constraints`` preset (m/s^2)."""
+        return 0.0 if self.constraints == "physical" else -self.thrust_max
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Number of control steps in an episode."""
+        return int(round(self.episode_duration / self.dt))
+
+    @property
+    def plant_substeps(self) -> int:
+        """Number of RK4 sub-steps of the nonlinear plant per control step."""
+        return max(1, math.ceil(self.dt / self.plant_dt - 1e-9))
+
+    def replace(self, **changes: Any) -> BallCatchConfig:
+        """Return a copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise TypeError(f"unknown BallCatchConfig field(s): {sorted(unknown)}")
+        return BallCatchConfig(**{**asdict(self), **changes})
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of the fields (JSON-serializable)."""
+        return asdict(self)

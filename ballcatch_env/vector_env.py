@@ -1,0 +1,206 @@
+"""Native numpy-batched vector version of ``BallCatch-v0``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .config import BallCatchConfig
+from .dynamics import linear_step, nonlinear_step, segment_approach
+from .env import OPTION_KEYS, BallCatchEnv, observation_bound, parse_action, parse_options
+from .model import linear_model
+
+__all__ = ["BallCatchVectorEnv"]
+
+
+class BallCatchVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`BallCatchEnv` stepped as one numpy batch.
+
+    Same dynamics, catch test, reward and info as the single env. Autoreset mode is
+    ``NEXT_STEP`` (gymnasium's default): the step after an episode ends resets that
+    sub-env, ignores its action and returns reward 0. ``reset(seed=s)`` seeds sub-env
+    i with ``s + i``; with the same seeds and actions the outputs equal those of
+    ``num_envs`` single envs exactly.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-environments.
+    max_episode_steps : int, optional
+        Truncation step count (``gym.make_vec`` passes the registration's); the
+        episode also truncates at the config's ``episode_duration``.
+    render_mode : None
+        Rendering is offered by the single env only.
+    **config
+        Fields of :class:`BallCatchConfig`.
+
+    Reset options take the single env's keys; each value is a scalar or an array of
+    shape (num_envs,), to pin every sub-env's first initial condition at once.
+    Info arrays come with gymnasium's ``_key`` masks.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
+                 render_mode: str | None = None, **config: Any) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("BallCatchVectorEnv does not render; use BallCatchEnv for frames")
+        self.num_envs = int(num_envs)
+        self.config = BallCatchConfig(**config)
+        self.model = linear_model(self.config)
+        self.render_mode = None
+        steps = self.config.max_episode_steps
+        if max_episode_steps is not None:
+            if int(max_episode_steps) < 1:
+                raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+            steps = min(steps, int(max_episode_steps))
+        self.max_episode_steps = steps
+        high = observation_bound(self.config).astype(np.float32)
+        self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        c = self.config
+        self._obs_low = self.single_observation_space.low.astype(np.float64)
+        self._obs_high = self.single_observation_space.high.astype(np.float64)
+        self._limits = {"p_z0": c.position_limit, "p_x0": c.position_limit,
+                        "p_y0": c.position_limit, "v_bz": c.velocity_limit}
+        self._ranges = np.array([c.p_z0_range, c.p_x0_range, c.v_bz_range, c.p_y0_range])
+        self._bound = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
+        self._rngs: list[np.random.Generator] | None = None
+        n = self.num_envs
+        self._x = np.zeros((n, 8))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._violations = np.zeros(n, dtype=np.int64)
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._reset_called = False
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        n = self.num_envs
+        if seed is not None:
+            self._rngs = [seeding.np_random(int(seed) + i)[0] for i in range(n)]
+        elif self._rngs is None:
+            self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
+        pinned = self._parse_batched_options(options)
+        ic = np.array([self._draw(i) for i in range(n)])  # (n, 4) in OPTION_KEYS order
+        for j, key in enumerate(OPTION_KEYS):
+            if key in pinned:
+                ic[:, j] = pinned[key]
+        self._start(np.ones(n, dtype=bool), ic)
+        self._prev_done[:] = False
+        self._reset_called = True
+        return self._observe(np.arange(n)), self._ic_info(ic, np.ones(n, dtype=bool))
+
+    def _parse_batched_options(self, options: dict[str, Any] | None) -> dict[str, np.ndarray]:
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict, got {type(options).__name__}")
+        parse_options({k: 0.0 for k in options}, self._limits)  # rejects unknown keys
+        out = {}
+        for key, value in options.items():
+            arr = np.asarray(value)
+            if arr.ndim == 0:
+                arr = np.full(self.num_envs, arr)
+            if arr.shape != (self.num_envs,):
+                raise ValueError(f"reset option {key!r} must be a scalar or have shape "
+                                 f"({self.num_envs},), got {arr.shape}")
+            out[key] = np.array([parse_options({key: v}, self._limits)[key] for v in arr.tolist()])
+        return out
+
+    def _draw(self, i: int) -> list[float]:
+        ic = BallCatchEnv.draw_initial_condition(self._rngs[i], self._ranges, {})
+        return [ic[k] for k in OPTION_KEYS]
+
+    def _start(self, mask: np.ndarray, ic: np.ndarray) -> None:
+        x = np.zeros((int(mask.sum()), 8))
+        x[:, 0], x[:, 1], x[:, 2], x[:, 5] = ic[:, 1], ic[:, 3], ic[:, 0], -ic[:, 2]
+        self._x[mask] = x
+        self._steps[mask] = 0
+        self._violations[mask] = 0
+
+    def _ic_info(self, ic: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+        info: dict[str, Any] = {}
+        for j, key in enumerate(OPTION_KEYS):
+            full = np.zeros(self.num_envs)
+            full[mask] = ic[:, j]
+            info[key], info["_" + key] = full, mask.copy()
+        return info
+
+    def _observe(self, idx: np.ndarray) -> np.ndarray:
+        std = self.config.obs_noise_std
+        if std == 0.0:
+            return self._x.astype(np.float32)
+        obs = self._x.copy()
+        for i in idx.tolist():  # per-env generators keep parity with the single env
+            noisy = self._x[i] + std * self._rngs[i].standard_normal(8)
+            obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
+        return obs.astype(np.float32)
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        if not self._reset_called:
+            raise RuntimeError("call reset() before step()")
+        n, c = self.num_envs, self.config
+        a = np.clip(parse_action(actions, (n, 3)), -1.0, 1.0)
+        u = self.model.to_physical(a)
+        x = self._x
+        if c.dynamics == "linear":
+            x_new = linear_step(x, u, c.dt, c.gravity)
+            dist, hit, s_hit = segment_approach(x[:, 0:3], x_new[:, 0:3], c.catch_radius)
+            t_hit = s_hit * c.dt
+            v = x[:, 3:6]
+            speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+        else:
+            x_new, dist, hit, t_hit, speed = nonlinear_step(x, u, c.dt, c.plant_substeps,
+                                                            c.catch_radius)
+        t_prev = self._steps * c.dt
+        self._x = x_new
+        self._steps += 1
+        ax = np.abs(x_new)
+        violation = ((ax[:, 3] > c.v_max) | (ax[:, 4] > c.v_max)
+                     | (ax[:, 6] > c.tilt_max) | (ax[:, 7] > c.tilt_max))
+        self._violations += violation
+        out = (ax > self._bound).any(axis=1)
+        failed = out & ~hit
+        p, vv = x_new[:, 0:3], x_new[:, 3:6]
+        reward = -c.dt * (np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1] + p[:, 2] * p[:, 2])
+                          + c.velocity_cost
+                          * np.sqrt(vv[:, 0] * vv[:, 0] + vv[:, 1] * vv[:, 1] + vv[:, 2] * vv[:, 2]))
+        reward = np.where(hit, reward + c.catch_bonus,
+                          np.where(failed, reward - c.failure_penalty, reward))
+        terminated = hit | failed
+        truncated = self._steps >= self.max_episode_steps
+        live = ~self._prev_done
+        info: dict[str, Any] = {}
+        for key, val in (("is_success", hit), ("distance", dist),
+                         ("constraint_violation", violation),
+                         ("constraint_violations", self._violations.copy()),
+                         ("out_of_bounds", out)):
+            info[key], info["_" + key] = np.where(live, val, np.zeros_like(val)), live.copy()
+        caught = hit & live
+        info["catch_speed"], info["_catch_speed"] = np.where(caught, speed, 0.0), caught
+        info["catch_time"], info["_catch_time"] = np.where(caught, t_prev + t_hit, 0.0), caught.copy()
+
+        done = self._prev_done
+        if done.any():
+            idx = np.flatnonzero(done)
+            ic = np.array([self._draw(i) for i in idx.tolist()])
+            self._start(done, ic)
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+            info.update(self._ic_info(ic, done))
+        self._prev_done = terminated | truncated
+        return self._observe(np.arange(n)), reward, terminated, truncated, info

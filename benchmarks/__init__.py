@@ -1,0 +1,1 @@
+"""Benchmarks: the success-rate map, the paper's figures, speed measurements, PPO training."""
