@@ -40,7 +40,10 @@ class BallCatchConfig:
         Bound on the relative horizontal speeds |v_x|, |v_y| in m/s (eq. 15a-b).
     constraints : {"physical", "paper"}
         ``"physical"``: 0 <= f <= f_max (rotors cannot pull). ``"paper"``: eq. 16a as
-        literally as a finite actuator box allows, -f_max <= f <= f_max.
+        literally as a finite actuator box allows: -2 f_max <= f <= f_max. Eq. 16a
+        bounds f from above only; the lower bound is finite for the box but far below
+        anything the LQR asks for near the target, and not -f_max, which would make the
+        set symmetric in a way the one-sided eq. 16a is not.
     dynamics : {"linear", "nonlinear"}
         Plant of the env. ``"linear"``: the paper's Euler model x+ = A x + B u (eq. 7).
         ``"nonlinear"``: relative acceleration f * R(theta, phi) e3 (eq. 3, yaw 0),
@@ -153,7 +156,7 @@ class BallCatchConfig:
     @property
     def thrust_min(self) -> float:
         """Lower thrust bound implied by the ``constraints`` preset (m/s^2)."""
-        return 0.0 if self.constraints == "physical" else -self.thrust_max
+        return 0.0 if self.constraints == "physical" else -2.0 * self.thrust_max
 
     @property
     def max_episode_steps(self) -> int:

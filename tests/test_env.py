@@ -237,7 +237,7 @@ def test_kwargs_map_to_config_and_model():
     env = make(dt=0.02, thrust_max=20.0, constraints="paper", max_episode_steps=None)
     u = env.unwrapped
     assert u.config.dt == 0.02 and u.model.dt == 0.02
-    np.testing.assert_array_equal(u.model.u_min, [-20.0, -3.0, -3.0])
+    np.testing.assert_array_equal(u.model.u_min, [-40.0, -3.0, -3.0])
     assert u.model.A[0, 3] == 0.02 and u.config.max_episode_steps == 75
 
 

@@ -1,0 +1,68 @@
+"""The stable-baselines3 ``predict`` interface shared by every model-based controller."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ballcatch_env import LinearModel
+
+__all__ = ["Controller", "as_states"]
+
+
+def as_states(observation: Any) -> tuple[np.ndarray, bool]:
+    """Validate observations: (8,) or (n, 8), finite. Returns (n, 8) float64 and whether batched."""
+    try:
+        x = np.asarray(observation, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"observation must be a numeric array of shape (8,) or (n, 8): {exc}") from None
+    batched = x.ndim == 2
+    if x.shape[-1:] != (8,) or x.ndim not in (1, 2):
+        raise ValueError(f"observation must have shape (8,) or (n, 8), got {x.shape}")
+    if not np.isfinite(x).all():
+        raise ValueError("observation contains NaN or inf")
+    return np.atleast_2d(x), batched
+
+
+class Controller:
+    """Base of the model-based controllers: subclasses implement ``control_batch``.
+
+    ``control(x)`` returns the physical input for one state; ``predict`` maps
+    observations to normalized float32 actions through the model's published action
+    map, with stable-baselines3's signature, so ``evaluate_policy`` accepts it.
+    """
+
+    model: LinearModel
+
+    def control_batch(self, x: np.ndarray) -> np.ndarray:
+        """Physical inputs (n, 3) for validated states (n, 8)."""
+        raise NotImplementedError
+
+    def control(self, x: Any) -> np.ndarray:
+        """Physical input u = [f, w_theta, w_phi] (3,) for one state x (8,)."""
+        states, batched = as_states(x)
+        if batched:
+            raise ValueError(f"control takes one state of shape (8,), got {np.shape(x)}")
+        return self.control_batch(states)[0]
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Normalized actions for observations (8,) -> (3,) or (n, 8) -> (n, 3).
+
+        ``state``, ``episode_start`` and ``deterministic`` are accepted for
+        stable-baselines3 compatibility; the controllers are memoryless and
+        deterministic. Returns ``(actions, state)``.
+        """
+        states, batched = as_states(observation)
+        u = self.control_batch(states)
+        actions = np.clip(self.model.to_normalized(u), -1.0, 1.0).astype(np.float32)
+        return (actions if batched else actions[0]), state
+
+    def reset(self) -> None:
+        """Forget any per-episode state (none by default)."""
