@@ -1,0 +1,37 @@
+# PPO hyperparameters for BallCatch-v0, rl-baselines3-zoo style.
+#
+# `default:` applies to every env variant; a section named after the plant
+# (`linear:`, `nonlinear:`) overrides individual keys of it. Override single keys on the
+# command line with `ballcatch-train --set key=value` (dotted keys reach into mappings,
+# e.g. `--set policy_kwargs.net_arch=[128,128]`).
+default:
+  n_envs: 8                 # DummyVecEnv copies of gym.make("BallCatch-v0", dynamics=...)
+  vec_env: dummy            # dummy | subproc
+  policy: MlpPolicy
+  policy_kwargs:
+    net_arch: [64, 64]      # same sizes for the policy and the value network
+    activation_fn: tanh     # tanh | relu | elu | leaky_relu
+    log_std_init: -0.5
+  learning_rate: 3.0e-4     # a float, or "lin_<float>" for a linear decay to 0
+  n_steps: 256              # per env: 8 x 256 = 2048 transitions per update
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98               # episodes are 30 steps; the catch bonus is 10
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  vf_coef: 0.5
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  target_kl: null
+  normalize:                # VecNormalize, saved with the model
+    norm_obs: true
+    norm_reward: true
+    clip_obs: 10.0
+  torch_threads: 1
+  eval_freq: 50000          # environment steps between evaluations
+  eval_episodes: 200        # reset(seed=eval_seed + i), i < eval_episodes
+  eval_seed: 1000000        # disjoint from the benchmark set (10_000 + i)
+
+linear: {}
+
+nonlinear: {}
