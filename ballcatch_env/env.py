@@ -14,11 +14,15 @@ from .config import BallCatchConfig
 from .dynamics import nonlinear_step
 from .model import LinearModel, linear_model
 
-__all__ = ["BallCatchEnv", "OPTION_KEYS", "observation_bound", "parse_action"]
+__all__ = ["BallCatchEnv", "OPTION_KEYS", "IC_BLOCK", "observation_bound", "parse_action",
+           "initial_condition", "scale_uniforms"]
 
 logger = logging.getLogger(__name__)
 
 OPTION_KEYS = ("p_z0", "p_x0", "v_bz", "p_y0")
+# Initial conditions are drawn from np_random in blocks of this many episodes, so that
+# the vector env can reset many sub-envs per step without a generator call for each.
+IC_BLOCK = 64
 
 
 def observation_bound(config: BallCatchConfig) -> np.ndarray:
@@ -72,6 +76,22 @@ def parse_options(options: dict[str, Any] | None, limits: dict[str, float]) -> d
     return out
 
 
+def scale_uniforms(r: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+    """Map uniforms r (..., 4) in [0, 1) to (p_z0, p_x0, v_bz, p_y0) within ``ranges`` (4, 2)."""
+    return ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * r
+
+
+def initial_condition(r: np.ndarray, ranges: np.ndarray, pinned: dict[str, float]) -> dict[str, float]:
+    """Initial condition from four uniforms; pinned keys override the drawn values.
+
+    The uniforms are consumed whether or not a key is pinned, so pinning one value
+    leaves the others' random stream unchanged.
+    """
+    ic = dict(zip(OPTION_KEYS, scale_uniforms(r, ranges).tolist()))
+    ic.update(pinned)
+    return ic
+
+
 class BallCatchEnv(gym.Env):
     r"""A quadrotor catches a ball thrown straight up, in the relative frame of the paper.
 
@@ -119,6 +139,8 @@ class BallCatchEnv(gym.Env):
     x0 = [p_x0, p_y0, p_z0, 0, 0, -v_bz, 0, 0], each drawn uniformly from the config's
     range, or pinned with ``reset(options={"p_z0": .., "p_x0": .., "v_bz": .., "p_y0": ..})``.
     Pinned values may lie outside the sampling ranges (not outside the failure bound).
+    The uniforms behind the draws come from ``np_random`` in blocks of ``IC_BLOCK``
+    episodes (same seed, same initial conditions; the vector env reproduces them).
 
     ## Episode End
     - Termination, success: the closest approach within the step (each plant
@@ -174,6 +196,8 @@ class BallCatchEnv(gym.Env):
         self._violations = 0
         self._initial: dict[str, float] = {}
         self._renderer = None
+        self._ic_block: np.ndarray | None = None
+        self._ic_pos = IC_BLOCK
 
     # ------------------------------------------------------------------ reset
     def reset(
@@ -181,7 +205,12 @@ class BallCatchEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         pinned = parse_options(options, self._limits)
-        ic = self.draw_initial_condition(self.np_random, self._ranges, pinned)
+        if seed is not None or self._ic_block is None:
+            self._ic_block, self._ic_pos = None, IC_BLOCK
+        if self._ic_pos == IC_BLOCK:
+            self._ic_block, self._ic_pos = self.np_random.random((IC_BLOCK, 4)), 0
+        ic = initial_condition(self._ic_block[self._ic_pos], self._ranges, pinned)
+        self._ic_pos += 1
         self._x = [ic["p_x0"], ic["p_y0"], ic["p_z0"], 0.0, 0.0, -ic["v_bz"], 0.0, 0.0]
         self._steps = 0
         self._violations = 0
@@ -189,20 +218,6 @@ class BallCatchEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.reset(self._x)
         return self._observe(), dict(ic)
-
-    @staticmethod
-    def draw_initial_condition(rng: np.random.Generator, ranges: np.ndarray,
-                               pinned: dict[str, float]) -> dict[str, float]:
-        """Draw (p_z0, p_x0, v_bz, p_y0) from ``ranges`` (4, 2) with one call to ``rng``.
-
-        Draws happen whether or not a key is pinned, so pinning one value leaves the
-        others' random stream unchanged.
-        """
-        r = rng.random(4)
-        values = (ranges[:, 0] + (ranges[:, 1] - ranges[:, 0]) * r).tolist()
-        ic = dict(zip(OPTION_KEYS, values))
-        ic.update(pinned)
-        return ic
 
     def _observe(self) -> np.ndarray:
         std = self.config.obs_noise_std
@@ -233,9 +248,9 @@ class BallCatchEnv(gym.Env):
         if c.dynamics == "linear":
             x_new, dist, hit, t_hit, speed = _linear_step_scalar(x, f, wt, wp, c)
         else:
-            xn, d, h, th, sp = nonlinear_step(np.array([x]), np.array([[f, wt, wp]]), c.dt,
-                                              c.plant_substeps, c.catch_radius)
-            x_new, dist, hit, t_hit, speed = (xn[0].tolist(), float(d[0]), bool(h[0]),
+            xn, d, h, th, sp = nonlinear_step(np.array(x)[:, None], np.array([[f], [wt], [wp]]),
+                                              c.dt, c.plant_substeps, c.catch_radius)
+            x_new, dist, hit, t_hit, speed = (xn[:, 0].tolist(), float(d[0]), bool(h[0]),
                                               float(th[0]), float(sp[0]))
         t_prev = self._steps * c.dt
         self._x = x_new
@@ -283,6 +298,8 @@ class BallCatchEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._ic_block: np.ndarray | None = None
+        self._ic_pos = IC_BLOCK
 
 
 def _linear_step_scalar(x: list[float], f: float, wt: float, wp: float,

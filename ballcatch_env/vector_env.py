@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from .config import BallCatchConfig
 from .dynamics import linear_step, nonlinear_step, segment_approach
-from .env import OPTION_KEYS, BallCatchEnv, observation_bound, parse_action, parse_options
+from .env import IC_BLOCK, OPTION_KEYS, observation_bound, parse_action, parse_options, scale_uniforms
 from .model import linear_model
 
 __all__ = ["BallCatchVectorEnv"]
@@ -73,26 +73,34 @@ class BallCatchVectorEnv(VectorEnv):
         self._limits = {"p_z0": c.position_limit, "p_x0": c.position_limit,
                         "p_y0": c.position_limit, "v_bz": c.velocity_limit}
         self._ranges = np.array([c.p_z0_range, c.p_x0_range, c.v_bz_range, c.p_y0_range])
-        self._bound = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
+        self._bound = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3
+                               + [c.angle_limit] * 2)[:, None]
+        self._cons_rows = np.array([3, 4, 6, 7])  # eq. 15: vx, vy, theta, phi
+        self._cons_lim = np.array([c.v_max, c.v_max, c.tilt_max, c.tilt_max])[:, None]
+        self._u_scale = self.model.action_scale[:, None]
+        self._u_off = self.model.action_offset[:, None]
         self._rngs: list[np.random.Generator] | None = None
         n = self.num_envs
-        self._x = np.zeros((n, 8))
+        self._x = np.zeros((8, n))  # component-first: one contiguous row per state
         self._steps = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=bool)
         self._reset_called = False
+        self._ic_blocks = np.zeros((n, IC_BLOCK, 4))
+        self._ic_pos = np.full(n, IC_BLOCK)
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         n = self.num_envs
+        pinned = self._parse_batched_options(options)
         if seed is not None:
             self._rngs = [seeding.np_random(int(seed) + i)[0] for i in range(n)]
+            self._ic_pos[:] = IC_BLOCK
         elif self._rngs is None:
             self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
-        pinned = self._parse_batched_options(options)
-        ic = np.array([self._draw(i) for i in range(n)])  # (n, 4) in OPTION_KEYS order
+        ic = self._draw(np.arange(n))  # (n, 4) in OPTION_KEYS order
         for j, key in enumerate(OPTION_KEYS):
             if key in pinned:
                 ic[:, j] = pinned[key]
@@ -118,14 +126,20 @@ class BallCatchVectorEnv(VectorEnv):
             out[key] = np.array([parse_options({key: v}, self._limits)[key] for v in arr.tolist()])
         return out
 
-    def _draw(self, i: int) -> list[float]:
-        ic = BallCatchEnv.draw_initial_condition(self._rngs[i], self._ranges, {})
-        return [ic[k] for k in OPTION_KEYS]
+    def _draw(self, idx: np.ndarray) -> np.ndarray:
+        """Initial conditions (k, 4) for sub-envs ``idx``, as the single env draws them."""
+        pos = self._ic_pos
+        for i in idx[pos[idx] == IC_BLOCK].tolist():
+            self._ic_blocks[i] = self._rngs[i].random((IC_BLOCK, 4))
+            pos[i] = 0
+        r = self._ic_blocks[idx, pos[idx]]
+        pos[idx] += 1
+        return scale_uniforms(r, self._ranges)
 
     def _start(self, mask: np.ndarray, ic: np.ndarray) -> None:
-        x = np.zeros((int(mask.sum()), 8))
-        x[:, 0], x[:, 1], x[:, 2], x[:, 5] = ic[:, 1], ic[:, 3], ic[:, 0], -ic[:, 2]
-        self._x[mask] = x
+        x = np.zeros((8, int(mask.sum())))
+        x[0], x[1], x[2], x[5] = ic[:, 1], ic[:, 3], ic[:, 0], -ic[:, 2]
+        self._x[:, mask] = x
         self._steps[mask] = 0
         self._violations[mask] = 0
 
@@ -140,10 +154,10 @@ class BallCatchVectorEnv(VectorEnv):
     def _observe(self, idx: np.ndarray) -> np.ndarray:
         std = self.config.obs_noise_std
         if std == 0.0:
-            return self._x.astype(np.float32)
-        obs = self._x.copy()
+            return self._x.T.astype(np.float32)
+        obs = self._x.T.copy()
         for i in idx.tolist():  # per-env generators keep parity with the single env
-            noisy = self._x[i] + std * self._rngs[i].standard_normal(8)
+            noisy = obs[i] + std * self._rngs[i].standard_normal(8)
             obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
         return obs.astype(np.float32)
 
@@ -153,15 +167,15 @@ class BallCatchVectorEnv(VectorEnv):
         if not self._reset_called:
             raise RuntimeError("call reset() before step()")
         n, c = self.num_envs, self.config
-        a = np.clip(parse_action(actions, (n, 3)), -1.0, 1.0)
-        u = self.model.to_physical(a)
+        u = np.clip(parse_action(actions, (n, 3)).T, -1.0, 1.0)
+        u *= self._u_scale
+        u += self._u_off
         x = self._x
         if c.dynamics == "linear":
             x_new = linear_step(x, u, c.dt, c.gravity)
-            dist, hit, s_hit = segment_approach(x[:, 0:3], x_new[:, 0:3], c.catch_radius)
+            dist, hit, s_hit = segment_approach(x[0:3], x_new[0:3], c.catch_radius)
             t_hit = s_hit * c.dt
-            v = x[:, 3:6]
-            speed = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+            speed = None
         else:
             x_new, dist, hit, t_hit, speed = nonlinear_step(x, u, c.dt, c.plant_substeps,
                                                             c.catch_radius)
@@ -169,34 +183,46 @@ class BallCatchVectorEnv(VectorEnv):
         self._x = x_new
         self._steps += 1
         ax = np.abs(x_new)
-        violation = ((ax[:, 3] > c.v_max) | (ax[:, 4] > c.v_max)
-                     | (ax[:, 6] > c.tilt_max) | (ax[:, 7] > c.tilt_max))
+        violation = (ax[self._cons_rows] > self._cons_lim).any(axis=0)
         self._violations += violation
-        out = (ax > self._bound).any(axis=1)
+        out = (ax > self._bound).any(axis=0)
         failed = out & ~hit
-        p, vv = x_new[:, 0:3], x_new[:, 3:6]
-        reward = -c.dt * (np.sqrt(p[:, 0] * p[:, 0] + p[:, 1] * p[:, 1] + p[:, 2] * p[:, 2])
-                          + c.velocity_cost
-                          * np.sqrt(vv[:, 0] * vv[:, 0] + vv[:, 1] * vv[:, 1] + vv[:, 2] * vv[:, 2]))
-        reward = np.where(hit, reward + c.catch_bonus,
-                          np.where(failed, reward - c.failure_penalty, reward))
+        sq = np.square(x_new[0:6])
+        reward = np.sqrt(sq[0] + sq[1] + sq[2])
+        reward += c.velocity_cost * np.sqrt(sq[3] + sq[4] + sq[5])
+        reward *= -c.dt
+        any_hit = hit.any()
+        if any_hit:
+            reward[hit] += c.catch_bonus
+        if failed.any():
+            reward[failed] -= c.failure_penalty
         terminated = hit | failed
         truncated = self._steps >= self.max_episode_steps
-        live = ~self._prev_done
+        done = self._prev_done
+        any_done = done.any()
+        live = ~done
         info: dict[str, Any] = {}
         for key, val in (("is_success", hit), ("distance", dist),
                          ("constraint_violation", violation),
                          ("constraint_violations", self._violations.copy()),
                          ("out_of_bounds", out)):
-            info[key], info["_" + key] = np.where(live, val, np.zeros_like(val)), live.copy()
+            if any_done:
+                val = np.where(live, val, np.zeros_like(val))
+            info[key], info["_" + key] = val, live.copy()
         caught = hit & live
-        info["catch_speed"], info["_catch_speed"] = np.where(caught, speed, 0.0), caught
-        info["catch_time"], info["_catch_time"] = np.where(caught, t_prev + t_hit, 0.0), caught.copy()
+        if any_hit:
+            if speed is None:
+                vx, vy, vz = x[3:6]
+                speed = np.sqrt(vx * vx + vy * vy + vz * vz)
+            info["catch_speed"] = np.where(caught, speed, 0.0)
+            info["catch_time"] = np.where(caught, t_prev + t_hit, 0.0)
+        else:
+            info["catch_speed"], info["catch_time"] = np.zeros(n), np.zeros(n)
+        info["_catch_speed"], info["_catch_time"] = caught, caught.copy()
 
-        done = self._prev_done
-        if done.any():
+        if any_done:
             idx = np.flatnonzero(done)
-            ic = np.array([self._draw(i) for i in idx.tolist()])
+            ic = self._draw(idx)
             self._start(done, ic)
             reward[done] = 0.0
             terminated[done] = False
