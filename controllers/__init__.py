@@ -6,8 +6,25 @@ The model-based controllers read the state from the observation and plan with
 
 from .base import Controller, as_states
 from .lqr import PAPER_Q, PAPER_R, LQRController, dlqr
+from .mpc import MPCController, SolveInfo
+from .polytope import Polytope
+from .sets import (
+    TerminalSet,
+    admissible_constraints,
+    controllability_rank,
+    feasible_set_lifted,
+    feasible_set_samples,
+    lyapunov_decrease,
+    maximal_admissible_set,
+    terminal_set,
+)
 
-__all__ = ["Controller", "LQRController", "PAPER_Q", "PAPER_R", "as_states", "dlqr"]
+__all__ = [
+    "Controller", "LQRController", "MPCController", "PPOPolicy", "PAPER_Q", "PAPER_R", "Polytope",
+    "SolveInfo", "TerminalSet", "admissible_constraints", "as_states", "controllability_rank", "dlqr",
+    "feasible_set_lifted", "feasible_set_samples", "lyapunov_decrease", "maximal_admissible_set",
+    "terminal_set",
+]
 
 
 def __getattr__(name: str):

@@ -1,0 +1,198 @@
+"""Linear MPC of the paper (eq. 11-16) on a QP built once: Clarabel by default, DAQP optional."""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ballcatch_env import LinearModel
+
+from .base import Controller
+from .lqr import check_weights, dlqr
+from .mpc_qp import build_condensed_qp, soften
+from .qp_solvers import BACKENDS, make_backend
+
+__all__ = ["MPCController", "SolveInfo"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """What happened in one MPC step.
+
+    Attributes
+    ----------
+    status : str
+        Solver status of the accepted solve, or ``"lqr_shortcut"`` / ``"fallback"``.
+    iterations : int
+        Solver iterations, summed over the hard and (if needed) softened solve.
+    solve_time : float
+        Seconds spent inside the solver(s).
+    fallback : bool
+        The solver failed and the clipped LQR input was returned.
+    softened : bool
+        The hard problem was infeasible; the softened problem was solved.
+    slack : float
+        Largest slack of a softened state/terminal row (0 when the hard problem held).
+    lqr_shortcut : bool
+        x0 lay in X_f, where K x0 is the MPC's optimal input; no QP was solved.
+    """
+
+    status: str
+    iterations: int
+    solve_time: float
+    fallback: bool
+    softened: bool
+    slack: float
+    lqr_shortcut: bool
+
+
+class MPCController(Controller):
+    """The paper's linear MPC, with the stable-baselines3 ``predict`` interface.
+
+    Cost sum_k 1/2 (x'Qx + u'Ru) + 1/2 x(N)' P x(N) over inputs u(0)..u(N-1) in the
+    input box (hard) and states x(1)..x(N) in the state box (eq. 15). The state rows
+    (and the terminal set) are hard first; only when that problem is infeasible is
+    it re-solved with those rows softened by an exact L1 penalty, so a feasible
+    problem's solution is returned unchanged and an infeasible state still gets an
+    admissible input, with the slack reported in :attr:`last_info`.
+
+    Parameters
+    ----------
+    model : LinearModel
+        ``env.unwrapped.model``.
+    horizon : int
+        N, 8 in the paper.
+    Q, R : array_like, optional
+        Stage weights; the paper's eq. 13 by default.
+    P : array_like, optional
+        Terminal weight; the DARE solution for (Q, R) by default.
+    terminal : {"auto", True, False} or Polytope
+        ``"auto"``: the constraint x(N) in X_f (Gilbert-Tan set of the LQR loop) where
+        X_f has an interior (the ``"paper"`` preset); under the ``"physical"``
+        preset (0 <= f) X_f has none and a hard terminal constraint would make the
+        MPC infeasible from most states, so the terminal cost alone is used.
+        ``True`` forces X_f, ``False`` drops it, a Polytope is used as given.
+    solver : {"clarabel", "daqp"}
+        QP backend. DAQP (dense active set, warm-started) is the fast option.
+    soft_weight : float
+        L1 penalty on slacks of softened rows.
+    lqr_shortcut : bool
+        Return K x without solving where x lies in X_f (valid only with the DARE P).
+
+    Attributes
+    ----------
+    K, P : ndarray
+        LQR gain (u = K x) and terminal weight.
+    terminal_set : Polytope or None
+        The X_f enforced as terminal constraint, None where none is.
+    last_info : list of SolveInfo
+        One record per state of the last ``control``/``predict`` call.
+    """
+
+    def __init__(
+        self,
+        model: LinearModel,
+        horizon: int = 8,
+        Q: Any = None,
+        R: Any = None,
+        P: Any = None,
+        terminal: Any = "auto",
+        solver: str = "clarabel",
+        soft_weight: float = 1e4,
+        lqr_shortcut: bool = True,
+    ) -> None:
+        if not isinstance(model, LinearModel):
+            raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if solver not in BACKENDS:
+            raise ValueError(f"solver must be one of {BACKENDS}, got {solver!r}")
+        if not (isinstance(soft_weight, (int, float)) and math.isfinite(soft_weight) and soft_weight > 0):
+            raise ValueError(f"soft_weight must be a positive finite number, got {soft_weight!r}")
+        self.model = model
+        self.horizon = int(horizon)
+        self.solver = solver
+        self.Q, self.R = check_weights(Q, R)
+        P_dare, self.K = dlqr(model.A, model.B, self.Q, self.R)
+        if P is None:
+            self.P = P_dare
+        else:
+            self.P = np.asarray(P, dtype=np.float64)
+            if self.P.shape != (8, 8) or not np.isfinite(self.P).all():
+                raise ValueError(f"P must be a finite (8, 8) array, got shape {self.P.shape}")
+            if not np.allclose(self.P, self.P.T) or np.linalg.eigvalsh(self.P).min() < -1e-12:
+                raise ValueError("P must be symmetric positive semidefinite")
+        wants_xf = terminal is True or (isinstance(terminal, str) and terminal == "auto")
+        xf = self._lqr_set() if (lqr_shortcut and P is None) or wants_xf else None
+        self._shortcut_set = xf if (lqr_shortcut and P is None) else None
+        self.terminal_set = self._choose_terminal(terminal, xf)
+        qp = build_condensed_qp(model, self.horizon, self.Q, self.R, self.P, self.terminal_set)
+        self._qp = qp
+        self._hard = make_backend(solver, qp)
+        self._soft = make_backend(solver, soften(qp, soft_weight)) if qp.G.shape[0] else None
+        self.last_info: list[SolveInfo] = []
+
+    def _lqr_set(self):
+        from .sets import terminal_set
+
+        return terminal_set(self.model, self.K)
+
+    @staticmethod
+    def _choose_terminal(terminal: Any, xf: Any) -> Any:
+        from .polytope import Polytope
+
+        if isinstance(terminal, Polytope):
+            if terminal.H.shape[1] != 8:
+                raise ValueError(f"terminal polytope must live in R^8, got dimension {terminal.H.shape[1]}")
+            return terminal
+        if terminal is False or terminal is None:
+            return None
+        if terminal is True:
+            return xf
+        if terminal == "auto":
+            return xf if xf.has_interior() else None
+        raise ValueError(f"terminal must be 'auto', True, False or a Polytope, got {terminal!r}")
+
+    # -------------------------------------------------------------- solving
+    def _solve_one(self, x0: np.ndarray) -> tuple[np.ndarray, SolveInfo]:
+        model = self.model
+        if self._shortcut_set is not None and self._shortcut_set.contains(x0):
+            return self.K @ x0, SolveInfo("lqr_shortcut", 0, 0.0, False, False, 0.0, True)
+        q, b = self._qp.q(x0), self._qp.b(x0)
+        r = self._hard.solve_vectors(q, b)
+        iters, t = r.iterations, r.solve_time
+        if r.ok:
+            return np.clip(r.z[:3], model.u_min, model.u_max), SolveInfo(
+                r.status, iters, t, False, False, 0.0, False)
+        if self._soft is not None:
+            qs = np.concatenate([q, self._soft.qp.c_soft])
+            rs = self._soft.solve_vectors(qs, b)
+            iters, t = iters + rs.iterations, t + rs.solve_time
+            if rs.ok:
+                slack = float(max(0.0, rs.z[self._qp.n_var:].max()))
+                return np.clip(rs.z[:3], model.u_min, model.u_max), SolveInfo(
+                    rs.status, iters, t, False, True, slack, False)
+            r = rs
+        logger.warning("MPC solve failed (%s); falling back to clipped LQR", r.status)
+        return np.clip(self.K @ x0, model.u_min, model.u_max), SolveInfo(
+            "fallback", iters, t, True, False, 0.0, False)
+
+    def control_batch(self, x: np.ndarray) -> np.ndarray:
+        out = np.empty((x.shape[0], 3))
+        infos = []
+        for i in range(x.shape[0]):
+            out[i], info = self._solve_one(x[i])
+            infos.append(info)
+        self.last_info = infos
+        return out
+
+    def __repr__(self) -> str:
+        ts = "none" if self.terminal_set is None else f"X_f ({self.terminal_set.H.shape[0]} rows)"
+        return (f"MPCController(N={self.horizon}, solver={self.solver!r}, "
+                f"constraints={self.model.constraints!r}, terminal={ts})")

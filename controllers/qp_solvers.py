@@ -1,0 +1,143 @@
+"""QP backends for the condensed MPC problem: Clarabel (default) and DAQP (optional).
+
+Each backend is set up once from a :class:`CondensedQP`; ``solve(x0)`` only updates
+the x0-dependent vectors (linear cost and constraint right-hand side).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mpc_qp import CondensedQP
+
+__all__ = ["QPResult", "ClarabelQP", "DaqpQP", "make_backend", "BACKENDS"]
+
+BACKENDS = ("clarabel", "daqp")
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """Outcome of one QP solve.
+
+    ``ok``: an optimal solution was found; ``infeasible``: the solver proved (or
+    nearly proved) primal infeasibility; otherwise it failed for another reason.
+    """
+
+    z: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time: float
+    ok: bool
+    infeasible: bool
+
+
+class ClarabelQP:
+    """Clarabel interior-point backend, built once, updated per solve.
+
+    Tolerances are tightened well below Clarabel's defaults: near the target the
+    f >= 0 bound is weakly active and the QP degenerate, where the default 1e-8
+    gaps leave u(0) off by more than 1e-4.
+    """
+
+    name = "clarabel"
+
+    def __init__(self, qp: CondensedQP, tol: float = 1e-11, max_iter: int = 200) -> None:
+        import clarabel
+
+        self._clarabel = clarabel
+        self.qp = qp
+        nv = qp.n_var
+        eye = np.eye(nv)
+        hi = np.flatnonzero(np.isfinite(qp.ub))
+        lo = np.flatnonzero(np.isfinite(qp.lb))
+        A = np.vstack([qp.G, eye[hi], -eye[lo]])
+        self._b_bounds = np.concatenate([qp.ub[hi], -qp.lb[lo]])
+        self._n_rows = qp.G.shape[0]
+        s = clarabel.DefaultSettings()
+        s.verbose = False
+        s.presolve_enable = False  # keeps every row, so b can be updated in place
+        s.tol_gap_abs = s.tol_gap_rel = tol
+        s.tol_feas = tol
+        s.tol_ktratio = 1e-9
+        s.max_iter = max_iter
+        self._b = np.concatenate([qp.b0, self._b_bounds])
+        self.solver = clarabel.DefaultSolver(
+            sp.triu(sp.csc_matrix(qp.H)).tocsc(), qp.q(np.zeros(qp.F.shape[1])),
+            sp.csc_matrix(A), self._b, [clarabel.NonnegativeConeT(A.shape[0])], s)
+        S = clarabel.SolverStatus
+        self._ok = (S.Solved, S.AlmostSolved)
+        self._infeasible = (S.PrimalInfeasible, S.AlmostPrimalInfeasible)
+
+    def solve_vectors(self, q: np.ndarray, b: np.ndarray) -> QPResult:
+        """Solve with linear cost ``q`` and right-hand side ``b`` of the G rows."""
+        self._b[: self._n_rows] = b
+        self.solver.update(q=q, b=self._b)
+        t0 = time.perf_counter()
+        r = self.solver.solve()
+        elapsed = time.perf_counter() - t0
+        ok = r.status in self._ok
+        return QPResult(z=np.array(r.x) if ok else None, status=str(r.status),
+                        iterations=int(r.iterations), solve_time=elapsed, ok=ok,
+                        infeasible=r.status in self._infeasible)
+
+    def solve(self, x0: np.ndarray) -> QPResult:
+        return self.solve_vectors(self.qp.q(x0), self.qp.b(x0))
+
+
+class DaqpQP:
+    """DAQP dense dual active-set backend (``pip install daqp``), warm-started.
+
+    The workspace keeps its working set between solves, so consecutive MPC steps
+    start from the previous active set.
+    """
+
+    name = "daqp"
+
+    def __init__(self, qp: CondensedQP, tol: float = 1e-12) -> None:
+        try:
+            import daqp
+        except ImportError as exc:  # pragma: no cover - depends on the install
+            raise ImportError("the 'daqp' backend needs the daqp package: pip install 'ballcatch[fast]'") \
+                from exc
+        self.qp = qp
+        self.model = daqp.Model()
+        big = 1e30  # DAQP takes large finite numbers for missing bounds
+        self._bu_bounds = np.minimum(qp.ub, big)
+        self._bl_bounds = np.maximum(qp.lb, -big)
+        self._n_rows = qp.G.shape[0]
+        self._bu = np.concatenate([self._bu_bounds, qp.b0])
+        self._bl = np.concatenate([self._bl_bounds, np.full(self._n_rows, -big)])
+        self._A = np.ascontiguousarray(qp.G)
+        self._H = np.ascontiguousarray(qp.H)
+        self._q0 = qp.q(np.zeros(qp.F.shape[1]))
+        flag, _ = self.model.setup(self._H, self._q0, self._A, self._bu, self._bl)
+        if flag < 0:
+            raise ValueError(f"DAQP setup failed with exit flag {flag}")
+        self.model.settings = {"primal_tol": tol, "dual_tol": tol, "iter_limit": 2000}
+
+    def solve_vectors(self, q: np.ndarray, b: np.ndarray) -> QPResult:
+        self._bu[self._bu_bounds.size:] = b
+        self.model.update(f=q, bupper=self._bu)
+        t0 = time.perf_counter()
+        z, _, flag, info = self.model.solve()
+        elapsed = time.perf_counter() - t0
+        ok = flag >= 1
+        return QPResult(z=np.array(z) if ok else None, status=f"daqp exitflag {flag}",
+                        iterations=int(info.get("iterations", 0)) if isinstance(info, dict) else 0,
+                        solve_time=elapsed, ok=ok, infeasible=flag == -1)
+
+    def solve(self, x0: np.ndarray) -> QPResult:
+        return self.solve_vectors(self.qp.q(x0), self.qp.b(x0))
+
+
+def make_backend(name: str, qp: CondensedQP) -> ClarabelQP | DaqpQP:
+    """Backend ``name`` ("clarabel" or "daqp") set up for ``qp``."""
+    if name == "clarabel":
+        return ClarabelQP(qp)
+    if name == "daqp":
+        return DaqpQP(qp)
+    raise ValueError(f"solver must be one of {BACKENDS}, got {name!r}")
