@@ -386,15 +386,18 @@ def _callbacks(timesteps: int, hp: dict[str, Any], dynamics: str, out: Path, pro
             self.evaluate()
             self.next_eval = self.num_timesteps + self.freq
 
-        def _on_step(self) -> bool:
+        def _on_rollout_start(self) -> None:
+            # Called after each policy update: the evaluated policy is the current one.
             if self.num_timesteps >= self.next_eval:
                 self.evaluate()
-                self.next_eval += self.freq
+                while self.next_eval <= self.num_timesteps:
+                    self.next_eval += self.freq
+
+        def _on_step(self) -> bool:
             return True
 
         def _on_training_end(self) -> None:
-            if not self.history or self.history[-1]["timesteps"] != self.num_timesteps:
-                self.evaluate()
+            self.evaluate()  # the final agent, after its last update
 
     cbs = [SuccessEvalCallback()]
     if progress_bar:

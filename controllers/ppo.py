@@ -1,0 +1,250 @@
+"""A trained stable-baselines3 PPO agent behind the controllers' ``predict`` interface.
+
+Security note: a stable-baselines3 model zip and a ``VecNormalize`` ``.pkl`` are
+partly pickled Python objects, and unpickling can run arbitrary code.
+:meth:`PPOPolicy.load` only ever opens the agents shipped in ``controllers/agents/``
+or the exact path its caller names; it never searches for or downloads files. Load
+only files you trust (ones you trained yourself or the shipped ones).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ballcatch_env import DYNAMICS, BallCatchConfig, linear_model
+
+from .base import Controller, as_states
+
+__all__ = ["AGENTS_DIR", "SHIPPED_AGENTS", "PPOPolicy"]
+
+logger = logging.getLogger(__name__)
+
+#: Directory of the shipped agents.
+AGENTS_DIR = Path(__file__).resolve().parent / "agents"
+#: Shipped agent names and the plant (``dynamics``) each was trained on.
+SHIPPED_AGENTS = {"default": "linear", "nonlinear": "nonlinear"}
+
+_NORM_SUFFIX = "_vecnormalize.pkl"
+
+
+class PPOPolicy(Controller):
+    """A PPO agent mapping ``BallCatch-v0`` observations to normalized actions.
+
+    Build it with :meth:`load`. The agent was trained on observations normalized by
+    ``VecNormalize``; :meth:`predict` applies the same saved (frozen) statistics to
+    raw env observations, so it plugs into the env directly, like the model-based
+    controllers.
+
+    Parameters
+    ----------
+    agent : stable_baselines3.PPO
+        The trained model.
+    obs_mean, obs_var : array_like of shape (8,), optional
+        Observation normalization statistics; None for an agent trained on raw
+        observations.
+    clip_obs : float
+        Normalized observations are clipped to [-clip_obs, clip_obs].
+    epsilon : float
+        Added to the variance before the square root, as ``VecNormalize`` does.
+    dynamics : {"linear", "nonlinear"}
+        Plant the agent was trained on (informational; the action map is the same).
+    metadata : dict, optional
+        Training record (command, steps, evaluation), when one was found.
+
+    Attributes
+    ----------
+    agent : stable_baselines3.PPO
+    model : ballcatch_env.LinearModel
+        The env's model, for the action map (``control`` returns physical inputs).
+    dynamics : str
+    metadata : dict
+    source : Path or None
+        The model zip the policy was loaded from.
+    """
+
+    def __init__(self, agent: Any, obs_mean: Any = None, obs_var: Any = None, clip_obs: float = 10.0,
+                 epsilon: float = 1e-8, dynamics: str = "linear", metadata: dict[str, Any] | None = None,
+                 ) -> None:
+        from stable_baselines3.common.base_class import BaseAlgorithm
+
+        if not isinstance(agent, BaseAlgorithm):
+            raise TypeError(f"agent must be a stable-baselines3 model, got {type(agent).__name__}")
+        if agent.observation_space.shape != (8,) or agent.action_space.shape != (3,):
+            raise ValueError(f"agent must map (8,) observations to (3,) actions, got "
+                             f"{agent.observation_space.shape} -> {agent.action_space.shape}")
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+        if (obs_mean is None) != (obs_var is None):
+            raise ValueError("give both obs_mean and obs_var, or neither")
+        if obs_mean is not None:
+            obs_mean = np.asarray(obs_mean, dtype=np.float64)
+            obs_var = np.asarray(obs_var, dtype=np.float64)
+            if obs_mean.shape != (8,) or obs_var.shape != (8,):
+                raise ValueError(f"obs_mean and obs_var must have shape (8,), got "
+                                 f"{obs_mean.shape} and {obs_var.shape}")
+            if not (np.isfinite(obs_mean).all() and np.isfinite(obs_var).all() and (obs_var >= 0).all()):
+                raise ValueError("obs_mean must be finite and obs_var finite and >= 0")
+        if not (isinstance(clip_obs, (int, float)) and clip_obs > 0):
+            raise ValueError(f"clip_obs must be > 0, got {clip_obs!r}")
+        self.agent = agent
+        self.obs_mean = obs_mean
+        self.obs_std = None if obs_var is None else np.sqrt(obs_var + float(epsilon))
+        self.clip_obs = float(clip_obs)
+        self.dynamics = dynamics
+        self.metadata = dict(metadata or {})
+        self.model = linear_model(BallCatchConfig(dynamics=dynamics))
+        self.source: Path | None = None
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def load(cls, name_or_path: str | Path = "default", device: str = "cpu") -> PPOPolicy:
+        """Load a shipped agent or one the caller trained.
+
+        Parameters
+        ----------
+        name_or_path : str or Path
+            ``"default"``: the shipped agent for the default env (linear plant);
+            ``"nonlinear"``: the shipped agent for ``dynamics="nonlinear"``. Anything
+            else is a path: a run directory written by ``ballcatch-train`` (its final
+            ``model.zip``) or a model zip, whose normalization statistics are read
+            from ``<stem>_vecnormalize.pkl`` beside it.
+        device : str
+            Torch device for the network.
+
+        Returns
+        -------
+        PPOPolicy
+
+        Raises
+        ------
+        ValueError
+            If the path does not exist, is not a run directory or zip, or the zip has
+            no ``<stem>_vecnormalize.pkl`` beside it.
+        TypeError
+            If ``name_or_path`` is neither a str nor a path.
+
+        Notes
+        -----
+        Loading unpickles parts of the zip and the ``.pkl``: only the shipped files
+        and the path given here are opened. Load only files you trust.
+        """
+        from stable_baselines3 import PPO
+
+        if not isinstance(name_or_path, (str, Path)):
+            raise TypeError(f"name_or_path must be a str or Path, got {type(name_or_path).__name__}")
+        if isinstance(name_or_path, str) and name_or_path in SHIPPED_AGENTS:
+            zip_path = AGENTS_DIR / f"{name_or_path}.zip"
+            if not zip_path.is_file():
+                raise ValueError(f"shipped agent {name_or_path!r} is missing ({zip_path})")
+            dynamics = SHIPPED_AGENTS[name_or_path]
+        else:
+            path = Path(name_or_path)
+            if path.is_dir():
+                zip_path = path / "model.zip"
+                if not zip_path.is_file():
+                    raise ValueError(f"{str(path)!r} is not a training run directory (no model.zip)")
+            elif path.is_file() and path.suffix == ".zip":
+                zip_path = path
+            elif path.is_file():
+                raise ValueError(f"{str(path)!r} is not a model zip")
+            else:
+                raise ValueError(f"no agent {str(name_or_path)!r}: not a shipped name "
+                                 f"{tuple(SHIPPED_AGENTS)} nor an existing path")
+            dynamics = None
+        norm_path = zip_path.with_name(zip_path.stem + _NORM_SUFFIX)
+        if not norm_path.is_file():
+            raise ValueError(f"{str(zip_path)!r} has no observation normalization beside it "
+                             f"({norm_path.name})")
+        metadata = _read_metadata(zip_path)
+        if dynamics is None:
+            dynamics = metadata.get("dynamics", "linear")
+        # The schedules are only needed to continue training; do not unpickle them.
+        custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+        agent = PPO.load(zip_path, device=device, custom_objects=custom)
+        with open(norm_path, "rb") as fh:
+            vecnorm = pickle.load(fh)
+        rms = getattr(vecnorm, "obs_rms", None)
+        if rms is None:
+            raise ValueError(f"{norm_path} holds no VecNormalize observation statistics")
+        if getattr(vecnorm, "norm_obs", True):
+            mean, var = rms.mean, rms.var
+        else:
+            mean = var = None
+        policy = cls(agent, mean, var, clip_obs=getattr(vecnorm, "clip_obs", 10.0),
+                     epsilon=getattr(vecnorm, "epsilon", 1e-8), dynamics=dynamics, metadata=metadata)
+        policy.source = zip_path
+        logger.debug("loaded PPO agent %s (%s plant)", zip_path, dynamics)
+        return policy
+
+    # --------------------------------------------------------------- inference
+    def normalize(self, states: np.ndarray) -> np.ndarray:
+        """Apply the saved observation normalization to validated states (n, 8); float32."""
+        if self.obs_mean is None:
+            return states.astype(np.float32)
+        z = np.clip((states - self.obs_mean) / self.obs_std, -self.clip_obs, self.clip_obs)
+        return z.astype(np.float32)
+
+    def predict(
+        self,
+        observation: Any,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Normalized actions for raw observations (8,) -> (3,) or (n, 8) -> (n, 3).
+
+        Parameters
+        ----------
+        observation : array_like of shape (8,) or (n, 8)
+            Raw ``BallCatch-v0`` observations (physical units).
+        state, episode_start
+            Accepted for stable-baselines3 compatibility; the MLP policy has no
+            memory. ``state`` is returned unchanged.
+        deterministic : bool
+            The mean action (True) or a sample from the policy's Gaussian.
+
+        Returns
+        -------
+        actions : ndarray of float32, shape (3,) or (n, 3), in [-1, 1]
+        state
+            The ``state`` argument.
+
+        Raises
+        ------
+        ValueError
+            On NaN, inf or a wrong shape.
+        """
+        states, batched = as_states(observation)
+        actions, _ = self.agent.predict(self.normalize(states), deterministic=bool(deterministic))
+        actions = np.clip(np.asarray(actions, dtype=np.float32).reshape(len(states), 3), -1.0, 1.0)
+        return (actions if batched else actions[0]), state
+
+    def control_batch(self, x: np.ndarray) -> np.ndarray:
+        """Physical inputs (n, 3) of the deterministic policy for validated states (n, 8)."""
+        actions, _ = self.predict(x)
+        return self.model.to_physical(actions)
+
+    def __repr__(self) -> str:
+        src = self.source.name if self.source is not None else None
+        return f"PPOPolicy(source={src!r}, dynamics={self.dynamics!r})"
+
+
+def _read_metadata(zip_path: Path) -> dict[str, Any]:
+    """The shipped ``<stem>.json`` or a run directory's ``run.json``, if there is one."""
+    for candidate in (zip_path.with_suffix(".json"), zip_path.parent / "run.json"):
+        if candidate.is_file():
+            try:
+                with open(candidate, encoding="utf-8") as fh:
+                    data = json.load(fh)
+            except (OSError, json.JSONDecodeError) as exc:
+                logger.warning("ignoring unreadable metadata %s: %s", candidate, exc)
+                continue
+            if isinstance(data, dict):
+                return data
+    return {}
