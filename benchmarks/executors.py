@@ -1,0 +1,245 @@
+"""Where chunks run (in-process, local processes, Ray) and where their results are kept.
+
+:class:`ResultStore` keeps one small CSV per finished chunk under ``<out>/cells/``,
+written atomically (temporary file + ``os.replace``) as soon as the chunk finishes, so
+an interrupted run loses no finished chunk. Each row carries its cell's key, a hash of
+everything the cell's result depends on; a rerun reuses exactly the cells whose key it
+finds, whatever chunk they were stored with.
+
+:func:`run_chunks` executes chunks with ``executor="local"`` (a
+``ProcessPoolExecutor`` over ``workers`` spawned processes; in-process for one worker)
+or ``executor="ray"`` (Ray tasks on the cluster at ``ray_address``).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import logging
+import multiprocessing
+import os
+import re
+import sys
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from .episodes import COLUMNS, Chunk, format_value, parse_row, run_chunk
+
+__all__ = ["EXECUTORS", "ChunkFailures", "ResultStore", "run_chunks"]
+
+logger = logging.getLogger(__name__)
+
+EXECUTORS = ("local", "ray")
+Rows = list[dict[str, Any]]
+
+
+class ChunkFailures(RuntimeError):
+    """Some chunks raised; the others finished and are stored.
+
+    Attributes
+    ----------
+    failures : list of (Chunk, str)
+        Each failed chunk with its error text.
+    """
+
+    def __init__(self, failures: list[tuple[Chunk, str]]) -> None:
+        self.failures = failures
+        first = failures[0][1].strip().splitlines()
+        super().__init__(f"{len(failures)} chunk(s) failed; the finished ones are stored and a rerun "
+                         f"resumes. First error: {first[-1] if first else '?'}")
+
+
+class ResultStore:
+    """Per-chunk CSV files of finished episodes under ``<out_dir>/cells``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The benchmark's output directory.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike) -> None:
+        self.dir = Path(out_dir) / "cells"
+
+    def load(self) -> dict[str, Rows]:
+        """Stored rows grouped by cell key. Unreadable files are skipped with a warning."""
+        cells: dict[str, Rows] = {}
+        if not self.dir.is_dir():
+            return cells
+        for path in sorted(self.dir.glob("*.csv")):
+            try:
+                with path.open(newline="") as fh:
+                    rows = [parse_row(r) for r in csv.DictReader(fh)]
+            except (OSError, ValueError, csv.Error) as exc:
+                logger.warning("skipping unreadable result file %s: %s", path, exc)
+                continue
+            for row in rows:
+                cells.setdefault(row["cell_key"], []).append(row)
+        return cells
+
+    def chunk_path(self, chunk: Chunk) -> Path:
+        """File of a chunk: controller, plant and a hash of its cell keys."""
+        label = re.sub(r"[^\w.-]+", "_", chunk.controller)[-40:]
+        digest = hashlib.sha256("\n".join(chunk.keys).encode()).hexdigest()[:16]
+        return self.dir / f"{label}-{chunk.dynamics}-{digest}.csv"
+
+    def write(self, chunk: Chunk, rows: Rows) -> Path:
+        """Write a finished chunk's rows atomically; returns the file."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.chunk_path(chunk)
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(COLUMNS)
+        for row in rows:
+            writer.writerow([format_value(row[c]) for c in COLUMNS])
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with tmp.open("w", newline="") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        return path
+
+
+def _run_chunk_task(chunk: Chunk, sys_path: list[str] | None = None) -> Rows:
+    """Worker entry point; ``sys_path`` entries are added so plug-in modules import on Ray."""
+    for p in sys_path or []:
+        if p not in sys.path:
+            sys.path.append(p)
+    return run_chunk(chunk)
+
+
+def _inline(chunks: list[Chunk]) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
+    import traceback
+
+    for chunk in chunks:
+        try:
+            yield chunk, run_chunk(chunk), None
+        except Exception:  # noqa: BLE001 - reported per chunk, the run goes on
+            yield chunk, None, traceback.format_exc()
+
+
+def _local(chunks: list[Chunk], workers: int) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
+    # spawn: workers start clean (no forked torch/BLAS threads) and inherit sys.path.
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        pending = {pool.submit(_run_chunk_task, c): c for c in chunks}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                chunk = pending.pop(fut)
+                exc = fut.exception()
+                if exc is None:
+                    yield chunk, fut.result(), None
+                else:
+                    yield chunk, None, f"{type(exc).__name__}: {exc}"
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray(chunks: list[Chunk], address: str | None) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("--executor ray needs the optional 'ray' extra: "
+                          "pip install 'ballcatch[ray]'") from exc
+    started = False
+    pending: dict[Any, Chunk] = {}
+    if not ray.is_initialized():
+        ray.init(address=None if address in (None, "", "local") else address,
+                 include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(_run_chunk_task)
+        paths = [p for p in sys.path if p]
+        pending.update({task.remote(c, paths): c for c in chunks})
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                chunk = pending.pop(ref)
+                try:
+                    yield chunk, ray.get(ref), None
+                except Exception as exc:  # noqa: BLE001 - RayTaskError wraps the worker's error
+                    yield chunk, None, f"{type(exc).__name__}: {exc}"
+    finally:
+        for ref in pending:
+            ray.cancel(ref)
+        if started:
+            ray.shutdown()
+
+
+def run_chunks(
+    chunks: Iterable[Chunk],
+    store: ResultStore,
+    executor: str = "local",
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: bool = True,
+    on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
+) -> int:
+    """Run chunks and store each as soon as it finishes.
+
+    Parameters
+    ----------
+    chunks : iterable of Chunk
+    store : ResultStore
+    executor : {"local", "ray"}
+    workers : int, optional
+        Local processes; default ``os.cpu_count()``. One worker runs in-process.
+    ray_address : str, optional
+        Ray cluster address; None or ``"local"`` starts a local Ray (unless one is
+        already initialized in this process).
+    progress : bool
+        Show a tqdm bar over cells.
+    on_chunk_done : callable, optional
+        Called as ``on_chunk_done(chunk, rows)`` after each chunk is stored.
+
+    Returns
+    -------
+    int
+        Number of chunks run and stored.
+
+    Raises
+    ------
+    ChunkFailures
+        After all other chunks finished, if some chunks raised.
+    """
+    chunks = list(chunks)
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if not chunks:
+        return 0
+    if executor == "ray":
+        results = _ray(chunks, ray_address)
+    elif workers == 1 or len(chunks) == 1:
+        results = _inline(chunks)
+    else:
+        results = _local(chunks, min(workers, len(chunks)))
+    failures: list[tuple[Chunk, str]] = []
+    stored = 0
+    with tqdm(total=sum(len(c.cells) for c in chunks), unit="cell", disable=not progress,
+              desc="success map", leave=False) as bar:
+        for chunk, rows, error in results:
+            if error is not None:
+                logger.error("chunk of %d cell(s) (%s, %s) failed:\n%s", len(chunk.cells),
+                             chunk.controller, chunk.dynamics, error)
+                failures.append((chunk, error))
+            else:
+                store.write(chunk, rows)
+                stored += 1
+                if on_chunk_done is not None:
+                    on_chunk_done(chunk, rows)
+            bar.update(len(chunk.cells))
+    if failures:
+        raise ChunkFailures(failures)
+    return stored

@@ -1,0 +1,172 @@
+"""Grids of initial conditions (p_z0, p_x0, v_bz) for the success-rate map.
+
+A grid is the Cartesian product of three axes of evenly spaced values. It is given
+either by a preset name (see :data:`PRESETS`) or by an explicit spec::
+
+    p_z0=START:STOP:NUM,p_x0=START:STOP:NUM,v_bz=START:STOP:NUM
+
+where each axis holds NUM evenly spaced values from START to STOP, both ends included
+(``numpy.linspace``). Cells are ordered v_bz-major, then p_z0, then p_x0, so that one
+v_bz slice of the map is a contiguous block of cells.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["AXES", "PRESETS", "Axis", "Grid", "parse_grid"]
+
+AXES = ("p_z0", "p_x0", "v_bz")
+"""Grid axes, in the order they appear in a spec and in :attr:`Grid.cells`' tuples."""
+
+# Preset specs. ``paper``: the authors' Fig. 13 grid, p_z0 and p_x0 in {-8, -6, ..., 8} m
+# and relative v_z0 in {-10, ..., 2} m/s, i.e. v_bz = -v_z0 in {-2, 0, ..., 10} m/s.
+# ``default``: where the physical-constraint MPC's success frontier lies (neither all
+# success nor all failure), small enough to map three controllers in well under a minute.
+PRESETS: dict[str, str] = {
+    "default": "p_z0=-3:3:13,p_x0=-3:3:13,v_bz=-2:6:3",
+    "paper": "p_z0=-8:8:9,p_x0=-8:8:9,v_bz=-2:10:7",
+}
+
+_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
+_AXIS_RE = re.compile(rf"^\s*(\w+)\s*=\s*({_NUMBER})\s*:\s*({_NUMBER})\s*:\s*(\d+)\s*$")
+MAX_AXIS_VALUES = 1000
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One grid axis: ``num`` evenly spaced values from ``start`` to ``stop`` inclusive."""
+
+    name: str
+    start: float
+    stop: float
+    num: int
+
+    @property
+    def values(self) -> np.ndarray:
+        """The axis values, shape (num,). A single value is ``start``."""
+        if self.num == 1:
+            return np.array([self.start])
+        return np.linspace(self.start, self.stop, self.num)
+
+    def spec(self) -> str:
+        """The axis in spec syntax, e.g. ``p_z0=-4:4:9``."""
+        return f"{self.name}={_fmt(self.start)}:{_fmt(self.stop)}:{self.num}"
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A (p_z0, p_x0, v_bz) grid.
+
+    Attributes
+    ----------
+    p_z0, p_x0, v_bz : Axis
+        The three axes.
+    name : str
+        Preset name, or ``"custom"`` for an explicit spec.
+    """
+
+    p_z0: Axis
+    p_x0: Axis
+    v_bz: Axis
+    name: str = "custom"
+
+    @property
+    def axes(self) -> tuple[Axis, Axis, Axis]:
+        return (self.p_z0, self.p_x0, self.v_bz)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(n_v_bz, n_p_z0, n_p_x0): the map's shape, slices first."""
+        return (self.v_bz.num, self.p_z0.num, self.p_x0.num)
+
+    @property
+    def n_cells(self) -> int:
+        return self.p_z0.num * self.p_x0.num * self.v_bz.num
+
+    @property
+    def cells(self) -> list[tuple[float, float, float]]:
+        """All cells as (p_z0, p_x0, v_bz), v_bz-major, then p_z0, then p_x0."""
+        pz, px, vb = (a.values.tolist() for a in self.axes)
+        return [(z, x, v) for v in vb for z in pz for x in px]
+
+    def index(self, i: int) -> tuple[int, int, int]:
+        """(i_v_bz, i_p_z0, i_p_x0) of cell number ``i``."""
+        n_z, n_x = self.p_z0.num, self.p_x0.num
+        return (i // (n_z * n_x), (i // n_x) % n_z, i % n_x)
+
+    def spec(self) -> str:
+        """The explicit spec that :func:`parse_grid` turns back into this grid."""
+        return ",".join(a.spec() for a in self.axes)
+
+    def to_dict(self) -> dict:
+        """JSON-serializable description (name, spec, values per axis)."""
+        return {"name": self.name, "spec": self.spec(),
+                **{a.name: a.values.tolist() for a in self.axes}}
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if float(v).is_integer() else repr(float(v))
+
+
+def parse_grid(spec: str) -> Grid:
+    """Parse a preset name or an explicit ``p_z0=A:B:N,p_x0=A:B:N,v_bz=A:B:N`` spec.
+
+    Parameters
+    ----------
+    spec : str
+        A key of :data:`PRESETS` or an explicit spec naming each axis exactly once
+        (in any order). NUM must be a positive integer (at most 1000); with NUM = 1,
+        START must equal STOP.
+
+    Returns
+    -------
+    Grid
+
+    Raises
+    ------
+    TypeError
+        If ``spec`` is not a string.
+    ValueError
+        On an unknown preset, malformed or duplicated axis, missing axis, non-finite
+        bounds, NUM < 1, or START > STOP.
+    """
+    if not isinstance(spec, str):
+        raise TypeError(f"grid spec must be a string, got {type(spec).__name__}")
+    text = spec.strip()
+    if text in PRESETS:
+        grid = parse_grid(PRESETS[text])
+        return Grid(*grid.axes, name=text)
+    if "=" not in text:
+        raise ValueError(f"unknown grid preset {spec!r}; presets: {sorted(PRESETS)}, or give "
+                         "'p_z0=START:STOP:NUM,p_x0=START:STOP:NUM,v_bz=START:STOP:NUM'")
+    axes: dict[str, Axis] = {}
+    for part in text.split(","):
+        m = _AXIS_RE.match(part)
+        if m is None:
+            raise ValueError(f"malformed grid axis {part.strip()!r} in {spec!r}; expected "
+                             "NAME=START:STOP:NUM with NUM a positive integer")
+        name, start, stop, num = m.group(1), float(m.group(2)), float(m.group(3)), int(m.group(4))
+        if name not in AXES:
+            raise ValueError(f"unknown grid axis {name!r} in {spec!r}; axes are {AXES}")
+        if name in axes:
+            raise ValueError(f"grid axis {name!r} given twice in {spec!r}")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise ValueError(f"grid axis {name!r} bounds must be finite, got {start}:{stop}")
+        if not 1 <= num <= MAX_AXIS_VALUES:
+            raise ValueError(f"grid axis {name!r} needs 1 <= NUM <= {MAX_AXIS_VALUES}, got {num}")
+        if start > stop:
+            raise ValueError(f"grid axis {name!r} needs START <= STOP, got {start}:{stop}")
+        if num == 1 and start != stop:
+            raise ValueError(f"grid axis {name!r} with NUM=1 needs START == STOP, got {start}:{stop}")
+        if num > 1 and start == stop:
+            raise ValueError(f"grid axis {name!r} with START == STOP needs NUM=1, got {num}")
+        axes[name] = Axis(name, start, stop, num)
+    missing = [a for a in AXES if a not in axes]
+    if missing:
+        raise ValueError(f"grid spec {spec!r} lacks axis/axes {missing}; all of {AXES} are required")
+    return Grid(axes["p_z0"], axes["p_x0"], axes["v_bz"])
