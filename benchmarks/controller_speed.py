@@ -1,0 +1,104 @@
+"""Controller step times against bare solver calls, measured in the same run.
+
+    python -m benchmarks.controller_speed [--states 300] [--horizons 8,20] [--constraints physical]
+
+For each horizon N it prints median and p95 microseconds per step of: LQR; the MPC
+with Clarabel; the MPC with DAQP; and the references, a bare Clarabel solve and a
+bare warm-started DAQP solve of the same QP set up once (q and b precomputed, only
+``update`` + ``solve`` timed). Ratios: Clarabel MPC / bare Clarabel (goal <= 1.1),
+DAQP MPC / bare DAQP (goal <= 2). It also times the terminal set X_f (goal <= 1 s).
+The LQR shortcut is off here so that every MPC step solves the QP the reference solves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from ballcatch_env import BallCatchConfig, linear_model
+from controllers import LQRController, MPCController, terminal_set
+from controllers.qp_solvers import ClarabelQP, DaqpQP
+
+
+def state_set(n: int, seed: int = 0) -> np.ndarray:
+    """A fixed seeded set of states like the env's: positions within 3 m, moving, slightly tilted."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 8))
+    x[:, 0:3] = rng.uniform(-3, 3, (n, 3))
+    x[:, 3:5] = rng.uniform(-1, 1, (n, 2))
+    x[:, 5] = rng.uniform(-6, 2, n)
+    x[:, 6:8] = rng.uniform(-0.2, 0.2, (n, 2))
+    return x
+
+
+def time_calls(fn, args: list, repeats: int = 3) -> np.ndarray:
+    """Per-call seconds of ``fn(*a)`` for each ``a`` in ``args``, the best of ``repeats`` passes."""
+    best = np.full(len(args), np.inf)
+    for _ in range(repeats):
+        for i, a in enumerate(args):
+            t0 = time.perf_counter()
+            fn(*a)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
+
+
+def stats(t: np.ndarray) -> tuple[float, float]:
+    return float(np.median(t) * 1e6), float(np.percentile(t, 95) * 1e6)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--states", type=int, default=300)
+    ap.add_argument("--horizons", default="8,20")
+    ap.add_argument("--constraints", default="physical", choices=["physical", "paper"])
+    args = ap.parse_args(argv)
+    model = linear_model(BallCatchConfig(constraints=args.constraints))
+    lqr = LQRController(model)
+    xs_all = state_set(args.states)
+    for N in [int(v) for v in args.horizons.split(",")]:
+        mpc_c = MPCController(model, horizon=N, lqr_shortcut=False)
+        mpc_d = MPCController(model, horizon=N, solver="daqp", lqr_shortcut=False)
+        qp = mpc_c._qp
+        # Keep the states whose hard QP is feasible, so MPC and reference solve the same problem.
+        feasible = []
+        for x in xs_all:
+            mpc_c.control(x)
+            if not (mpc_c.last_info[0].softened or mpc_c.last_info[0].fallback):
+                feasible.append(x)
+        xs = np.array(feasible)
+        vectors = [(qp.q(x), qp.b(x)) for x in xs]
+        states = [(x,) for x in xs]
+        bare_c, bare_d = ClarabelQP(qp), DaqpQP(qp)
+        rows = [
+            ("LQR (clipped K x)", time_calls(lqr.control, states)),
+            ("bare Clarabel solve (reference)", time_calls(bare_c.solve_vectors, vectors)),
+            ("MPC, Clarabel", time_calls(mpc_c.control, states)),
+            ("bare DAQP warm solve (reference)", time_calls(bare_d.solve_vectors, vectors)),
+            ("MPC, DAQP", time_calls(mpc_d.control, states)),
+        ]
+        print(f"\nN = {N}: {len(xs)} states (hard QP feasible) of {len(xs_all)}, {args.constraints} "
+              f"constraints, {qp.n_var} variables, {qp.G.shape[0]} state/terminal rows")
+        print(f"  {'':34s} {'median us':>10s} {'p95 us':>10s}")
+        for name, t in rows:
+            med, p95 = stats(t)
+            print(f"  {name:34s} {med:10.1f} {p95:10.1f}")
+        med = {name: stats(t)[0] for name, t in rows}
+        r_c = med["MPC, Clarabel"] / med["bare Clarabel solve (reference)"]
+        r_d = med["MPC, DAQP"] / med["bare DAQP warm solve (reference)"]
+        print(f"  ratio MPC Clarabel / bare Clarabel  {r_c:.2f}  (goal <= 1.1)")
+        print(f"  ratio MPC DAQP / bare DAQP          {r_d:.2f}  (goal <= 2)")
+        print(f"  speed-up DAQP MPC over Clarabel MPC {med['MPC, Clarabel'] / med['MPC, DAQP']:.1f}x")
+    print("\nterminal set X_f (Gilbert-Tan, t from 0)")
+    for preset in ("physical", "paper"):
+        m = linear_model(BallCatchConfig(constraints=preset))
+        K = LQRController(m).K
+        t0 = time.perf_counter()
+        xf = terminal_set(m, K)
+        dt = time.perf_counter() - t0
+        print(f"  {preset:9s} {dt:6.3f} s  (goal <= 1 s)  {xf!r}")
+
+
+if __name__ == "__main__":
+    main()
