@@ -63,18 +63,37 @@ def controller_label(spec: str) -> str:
     return spec
 
 
-def check_available(spec: str) -> None:
-    """Raise ImportError/FileNotFoundError now, in the main process, if ``spec`` cannot be built."""
+def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
+    """Fail now, in the main process, if ``spec`` cannot be built for the plants ``dynamics``.
+
+    Raises
+    ------
+    ImportError
+        If a builtin controller's class or a plug-in's module/attribute is missing, or a
+        shipped PPO agent cannot be loaded.
+    FileNotFoundError
+        If a policy zip does not exist.
+    """
     validate_spec(spec)
     if spec == "mpc":
         _import_attr("controllers", "MPCController", "the mpc controller")
     elif spec == "ppo":
-        _import_attr("controllers", "PPOPolicy", "the ppo controller")
+        cls = _import_attr("controllers", "PPOPolicy", "the ppo controller")
+        for d in dynamics:
+            try:
+                cls.load(_ppo_agent(d))
+            except (ValueError, OSError) as exc:
+                raise ImportError(f"the ppo controller cannot load the shipped agent {_ppo_agent(d)!r} "
+                                  f"({exc}); choose other controllers, e.g. --controllers mpc,lqr") from exc
     elif _is_zip(spec):
         if not Path(spec).is_file():
             raise FileNotFoundError(f"policy zip {spec!r} does not exist")
     elif is_plugin(spec):
         _resolve_plugin_attr(spec)
+
+
+def _ppo_agent(dynamics: str) -> str:
+    return "default" if dynamics == "linear" else "nonlinear"
 
 
 def _import_attr(module: str, attr: str, what: str) -> Any:
@@ -143,20 +162,29 @@ def build_controller(spec: str, model: Any, dynamics: str) -> Any:
         return _import_attr("controllers", "MPCController", "the mpc controller")(model)
     if spec == "ppo":
         cls = _import_attr("controllers", "PPOPolicy", "the ppo controller")
-        policy = cls.load("default" if dynamics == "linear" else "nonlinear")
+        policy = cls.load(_ppo_agent(dynamics))
         _single_thread_torch()
         return policy
     if _is_zip(spec):
-        try:
-            cls = _import_attr("controllers", "PPOPolicy", "loading a PPO zip")
-            policy = cls.load(spec)
-        except ImportError:
-            from stable_baselines3 import PPO
-
-            policy = PPO.load(spec, device="cpu")
         _single_thread_torch()
-        return policy
+        return _load_zip(Path(spec))
     return _plugin_from_attr(_resolve_plugin_attr(spec), model, spec)
+
+
+def _load_zip(path: Path) -> Any:
+    """A PPO zip: through ``PPOPolicy.load`` (which applies the ``<stem>_vecnormalize.pkl``
+    beside it), or as a bare stable-baselines3 PPO on raw observations when there is none."""
+    norm = path.with_name(path.stem + "_vecnormalize.pkl")
+    try:
+        cls = _import_attr("controllers", "PPOPolicy", "loading a PPO zip")
+    except ImportError:
+        cls = None
+    if cls is not None and norm.is_file():
+        return cls.load(path)
+    from stable_baselines3 import PPO
+
+    logger.warning("%s has no %s beside it: its agent sees raw observations", path, norm.name)
+    return PPO.load(path, device="cpu")
 
 
 def _single_thread_torch() -> None:

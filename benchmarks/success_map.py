@@ -337,7 +337,7 @@ def run_benchmark(
     if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
         raise ValueError(f"chunk_cells must be a positive integer, got {chunk_cells!r}")
     for spec in controllers:
-        check_available(spec)
+        check_available(spec, tuple(dynamics))
     fps = {spec: fingerprint(spec) for spec in controllers}
     env_json = json.dumps(env_kwargs, sort_keys=True)
 
