@@ -59,6 +59,30 @@ def _lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
     raise RuntimeError(f"linprog (highs) failed: status {res.status}, {res.message}")
 
 
+def _irredundant_mask(H: np.ndarray, h: np.ndarray, tol: float,
+                      needed: np.ndarray | None = None) -> np.ndarray:
+    """Mask of the rows to keep so that {H x <= h} is unchanged and no kept row is redundant.
+
+    Rows flagged in ``needed`` are known to be irredundant (e.g. from a witness point)
+    and get no LP. Each other row is dropped when the LP max H_i x over the rows still
+    kept stays within ``tol`` of h_i (rows should be unit-norm, so tol is a distance);
+    loosest rows are tried first.
+    """
+    keep = np.ones(len(h), dtype=bool)
+    needed = np.zeros(len(h), dtype=bool) if needed is None else np.asarray(needed, dtype=bool)
+    for i in np.argsort(-h):
+        if needed[i]:
+            continue
+        keep[i] = False
+        # Cap the objective row itself so the LP stays bounded.
+        A = np.vstack([H[keep], H[i]])
+        b = np.concatenate([h[keep], [h[i] + 1.0]])
+        status, val, _ = _lp_max(H[i], A, b)
+        if status == "infeasible" or val > h[i] + tol:  # infeasible: numerically empty, keep
+            keep[i] = True
+    return keep
+
+
 def convex_hull_2d(points: np.ndarray, tol: float = 0.0) -> np.ndarray:
     """Indices of the convex hull vertices of 2-D ``points`` in counterclockwise order.
 
@@ -323,19 +347,7 @@ class Polytope:
             keep_idx.append(members[np.argmin(h[members])])
         keep_idx = np.sort(np.asarray(keep_idx))
         H, h = H[keep_idx], h[keep_idx]
-        keep = np.ones(len(h), dtype=bool)
-        # Loosest rows first: they are the likeliest to be redundant.
-        for i in np.argsort(-h):
-            keep[i] = False
-            others = keep.copy()
-            # Cap the objective row itself so the LP stays bounded.
-            A = np.vstack([H[others], H[i]])
-            b = np.concatenate([h[others], [h[i] + 1.0]])
-            status, val, _ = _lp_max(H[i], A, b)
-            if status == "infeasible":  # numerically empty after all: keep the row
-                keep[i] = True
-            elif val > h[i] + tol:
-                keep[i] = True
+        keep = _irredundant_mask(H, h, tol)
         out = Polytope(H[keep], h[keep])
         logger.debug("remove_redundant: %d -> %d rows", self.n_constraints, out.n_constraints)
         return out

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .polytope import _NORM_EPS, Polytope, _as_rng, _lp_max
+from .polytope import _NORM_EPS, Polytope, _as_rng, _irredundant_mask, _lp_max
 
 __all__ = [
     "controllability_rank",
@@ -139,9 +139,10 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
     P_k = {x : F A_K^t x <= g, t = 0..k}, stop at the first k* where every row of
     F A_K^(k*+1) x <= g is implied by P_k* (one LP per row), and return P_k*.
 
-    Only rows not implied are added, so the LPs stay small; a bounding box of P_k
-    (refreshed as it shrinks) settles most late rows without an LP; the result is
-    pruned of rows made redundant by later ones.
+    Only rows not implied are added, so the LPs stay small, and a row implied once is
+    implied at every later step (A_K P_k lies in P_(k-1)), so it gets no more LPs. The
+    result is pruned of rows made redundant by later ones; rows whose LP maximizer
+    (a witness) satisfies all other final rows are kept without another LP.
 
     Parameters
     ----------
@@ -189,44 +190,38 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         logger.info("maximal_admissible_set: the constraints at t = 0 are infeasible")
         return Polytope(np.zeros((1, n)), -np.ones(1)), 0
 
-    box_lo = np.full(n, -np.inf)
-    box_hi = np.full(n, np.inf)
-    box_rows = -1  # number of rows when the box was last computed
+    # Once a row is implied at some step it is implied at every later one:
+    # max over P_k of F_i A^(k+1) x <= max over A P_k (a subset of P_(k-1)) of F_i A^k y.
+    # So only the rows not yet implied need LPs.
+    pending = np.ones(len(g), dtype=bool)
+    witnesses: list[np.ndarray | None] = [None] * len(g)  # rows of step 0 have none
     n_lps = 0
     M = A_K.copy()
     k_star = -1
     for k in range(max_iter + 1):
-        # Refresh the box when P_k has grown by a few rows since the last one.
-        if h.size >= box_rows + max(4, h.size // 4):
-            lo, hi = np.empty(n), np.empty(n)
-            for i in range(n):
-                e = np.zeros(n)
-                e[i] = 1.0
-                hi[i] = _lp_max(e, H, h)[1]
-                lo[i] = -_lp_max(-e, H, h)[1]
-            n_lps += 2 * n
-            box_lo, box_hi, box_rows = np.maximum(box_lo, lo), np.minimum(box_hi, hi), h.size
         C = F @ M  # the rows at step k + 1
         new_rows, new_rhs = [], []
-        for i in range(C.shape[0]):
+        for i in np.flatnonzero(pending):
             c = C[i]
             cn = np.linalg.norm(c)
             if cn <= _NORM_EPS:
-                if g[i] < -tol:
+                if g[i] < -tol:  # 0 <= g_i < 0: nothing satisfies it
                     new_rows.append(c)
                     new_rhs.append(g[i])
+                    witnesses.append(None)
+                else:
+                    pending[i] = False
                 continue
-            with np.errstate(invalid="ignore"):
-                ub = np.sum(np.where(c > 0, c * box_hi, np.where(c < 0, c * box_lo, 0.0)))
-            if ub <= g[i] + tol:
-                continue  # implied by the bounding box, hence by P_k
-            status, val, _ = _lp_max(c, H, h)
+            status, val, x = _lp_max(c, H, h)
             n_lps += 1
             if status == "infeasible":
                 raise RuntimeError("maximal_admissible_set: P_k became infeasible (numerical trouble)")
             if val > g[i] + tol:
                 new_rows.append(c / cn)
                 new_rhs.append(g[i] / cn)
+                witnesses.append(x)  # in P_k, violating the new row (None if unbounded)
+            else:
+                pending[i] = False
         if not new_rows:
             k_star = k
             break
@@ -240,16 +235,19 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         if raise_on_failure:
             raise MaximalAdmissibleSetError(msg)
         logger.warning(msg)
-    raw = Polytope(H, h)
-    # Cheap pre-pruning with the box, then the LP-based pass.
-    with np.errstate(invalid="ignore"):
-        ub = np.sum(np.where(H > 0, H * box_hi, np.where(H < 0, H * box_lo, 0.0)), axis=1)
-    # A row strictly inactive on the whole box (a superset of P) is strictly inactive on P,
-    # and all such rows can go at once (convexity).
-    keep = ~(ub < h - max(tol, 1e-12))
-    pruned = Polytope(H[keep], h[keep]).remove_redundant(tol=max(tol, 1e-12))
-    logger.debug("maximal_admissible_set: k*=%d, %d rows -> %d after pruning, %d LPs (+ pruning)",
-                 k_star, raw.n_constraints, pruned.n_constraints, n_lps)
+    # Pruning: a row whose witness satisfies every other final row is irredundant
+    # without an LP; the others get the usual LP test.
+    needed = np.zeros(len(h), dtype=bool)
+    slack_tol = 1e-9
+    for j, w in enumerate(witnesses):
+        if w is not None:
+            viol = H @ w - h
+            viol[j] = -np.inf
+            needed[j] = bool(np.all(viol <= slack_tol))
+    keep = _irredundant_mask(H, h, max(tol, 1e-12), needed=needed)
+    pruned = Polytope(H[keep], h[keep])
+    logger.debug("maximal_admissible_set: k*=%d, %d rows -> %d after pruning (%d without LP), "
+                 "%d LPs before pruning", k_star, len(h), pruned.n_constraints, int(needed.sum()), n_lps)
     return pruned, k_star
 
 

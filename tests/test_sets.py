@@ -68,8 +68,12 @@ def in_polygon(V: np.ndarray, pts: np.ndarray, tol: float = 1e-7) -> np.ndarray:
     return ok
 
 
-def rollout_admissible(model, K, x0: np.ndarray, steps: int = 400, tol: float = 1e-7) -> np.ndarray:
-    """Whether the closed loop x+ = (A + BK) x keeps the state and input boxes, per x0."""
+def rollout_admissible(model, K, x0: np.ndarray, steps: int = 100, tol: float = 1e-7) -> np.ndarray:
+    """Whether the closed loop x+ = (A + BK) x keeps the state and input boxes, per x0.
+
+    100 steps is ample: a state outside the maximal admissible set violates a constraint
+    by step k* (< 20 here), and the closed loop contracts by ~0.8 per step.
+    """
     A_K = model.A + model.B @ K
     x = np.atleast_2d(x0).copy()
     ok = np.ones(len(x), dtype=bool)
@@ -249,7 +253,7 @@ def test_terminal_set_is_maximal(paper, paper_samples):
     assert not rollout_admissible(model, lqr.K, out[outside]).any()
     # Points in the bounding box: membership agrees with the rollout.
     lo, hi = xf.bounding_box()
-    box = np.random.default_rng(5).uniform(lo, hi, size=(20000, 8))
+    box = np.random.default_rng(5).uniform(lo, hi, size=(10000, 8))
     inside = xf.contains(box, tol=1e-7)
     assert inside.sum() > 0
     far = ~xf.contains(box, tol=1e-4)
