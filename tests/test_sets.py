@@ -293,6 +293,20 @@ def test_interior_paper_vs_physical(paper, physical):
     assert len(V) == 2 and np.abs(V[:, 1]).max() < 1e-9
 
 
+def test_physical_terminal_set_is_the_vertical_rest_slice(paper, physical, paper_samples):
+    # The x, y and z closed loops are decoupled: the physical X_f is the paper X_f with
+    # pz = vz = 0 (the one-sided f >= 0 leaves the z part only the origin).
+    paper_xf, physical_xf = paper[2], physical[2]
+    assert physical_xf.k_star > paper_xf.k_star
+    assert paper_xf.contains(physical_xf.sample(500, rng=3), tol=1e-7).all()
+    flat = paper_samples.copy()
+    flat[:, [PZ, VZ]] = 0.0
+    assert physical_xf.contains(flat, tol=1e-7).all()
+    shifted = flat.copy()
+    shifted[:, PZ] = 1e-3
+    assert not physical_xf.contains(shifted, tol=1e-7).any()
+
+
 def test_lyapunov_margin(paper, paper_samples):
     _, lqr, xf = paper
     args = (xf.A_K, lqr.K, lqr.P, lqr.Q, lqr.R)
