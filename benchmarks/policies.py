@@ -71,6 +71,8 @@ def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
     ImportError
         If a builtin controller's class or a plug-in's module/attribute is missing, or a
         shipped PPO agent cannot be loaded.
+    TypeError
+        If a plug-in names neither an object with ``predict`` nor a callable.
     FileNotFoundError
         If a policy zip does not exist.
     """
@@ -89,7 +91,9 @@ def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
         if not Path(spec).is_file():
             raise FileNotFoundError(f"policy zip {spec!r} does not exist")
     elif is_plugin(spec):
-        _resolve_plugin_attr(spec)
+        obj = _resolve_plugin_attr(spec)
+        if not (callable(obj) or hasattr(obj, "predict")):
+            raise TypeError(f"policy {spec!r} is neither an object with predict nor a callable")
 
 
 def _ppo_agent(dynamics: str) -> str:

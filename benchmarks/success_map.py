@@ -329,6 +329,9 @@ def run_benchmark(
     grid = parse_grid(grid) if isinstance(grid, str) else grid
     if not isinstance(grid, Grid):
         raise TypeError(f"grid must be a spec string or a Grid, got {type(grid).__name__}")
+    for name, value in (("controllers", controllers), ("dynamics", dynamics)):
+        if isinstance(value, str):
+            raise TypeError(f"{name} must be a sequence of names, not the string {value!r}")
     controllers, dynamics = list(controllers), list(dynamics)
     env_kwargs = dict(env_kwargs or {})
     configs = _check_inputs(grid, controllers, dynamics, episodes_per_cell, seed, env_kwargs)

@@ -1,0 +1,442 @@
+"""The success-rate benchmark: grids, episodes, outputs, resume, plug-ins, executors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import bench_policies
+import numpy as np
+import pytest
+
+from ballcatch_env import BallCatchEnv
+from benchmarks.episodes import COLUMNS, TIMING_COLUMNS
+from benchmarks.executors import ChunkFailures, ResultStore
+from benchmarks.grid import PRESETS, parse_grid
+from benchmarks.policies import check_available, controller_label
+from benchmarks.success_map import CSV_COLUMNS, main, parse_env_kwargs, run_benchmark, seed_of
+from controllers import LQRController
+
+TINY = "p_z0=-1:0:2,p_x0=0:1:2,v_bz=3:3:1"  # 2 x 2 x 1 cells
+SMALL = "p_z0=-1:1:3,p_x0=-0.5:0.5:3,v_bz=2:6:2"  # 18 cells, catches and misses
+REQUIRED = ["controller", "dynamics", "p_z0", "p_x0", "v_bz", "seed", "success", "catch_time",
+            "catch_speed", "min_distance", "constraint_violations", "compute_ms_mean", "compute_ms_max",
+            "fallbacks"]
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def untimed(rows: list[dict]) -> list[dict]:
+    """Rows without the timing columns, NaN as a string (so that equal rows compare equal)."""
+    nan = lambda v: "nan" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731
+    return [{k: nan(v) for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+def run(out: Path, **kw):
+    kw.setdefault("grid", TINY)
+    kw.setdefault("controllers", ["lqr"])
+    kw.setdefault("workers", 1)
+    kw.setdefault("progress", False)
+    return run_benchmark(out, **kw)
+
+
+# ------------------------------------------------------------------ grid parsing
+def test_paper_preset_is_the_authors_grid():
+    g = parse_grid("paper")
+    assert g.name == "paper"
+    assert g.p_z0.values.tolist() == list(range(-8, 9, 2))
+    assert g.p_x0.values.tolist() == list(range(-8, 9, 2))
+    assert g.v_bz.values.tolist() == list(range(-2, 11, 2))  # relative v_z0 in {-10, ..., 2}
+    assert g.n_cells == len(g.cells) == 567
+
+
+def test_default_preset_parses_and_round_trips():
+    g = parse_grid("default")
+    assert g.name == "default" and g.n_cells == len(g.cells)
+    again = parse_grid(g.spec())
+    assert again.cells == g.cells and again.name == "custom"
+    for name in PRESETS:
+        assert parse_grid(name).n_cells > 0
+
+
+def test_explicit_spec_any_order_ends_included_and_cell_order():
+    g = parse_grid(" v_bz=1:1:1 , p_x0=-1:1:3,p_z0=0:2.5:2")
+    assert g.p_x0.values.tolist() == [-1.0, 0.0, 1.0]
+    assert g.p_z0.values.tolist() == [0.0, 2.5]
+    assert g.v_bz.values.tolist() == [1.0]
+    assert g.shape == (1, 2, 3)
+    cells = g.cells
+    assert cells[0] == (0.0, -1.0, 1.0) and cells[1] == (0.0, 0.0, 1.0) and cells[3] == (2.5, -1.0, 1.0)
+    for i, (z, x, v) in enumerate(cells):
+        iv, iz, ix = g.index(i)
+        assert (g.v_bz.values[iv], g.p_z0.values[iz], g.p_x0.values[ix]) == (v, z, x)
+    assert parse_grid("p_z0=-1e0:+1.:3,p_x0=.5:.5:1,v_bz=0:0:1").p_z0.values.tolist() == [-1, 0, 1]
+
+
+@pytest.mark.parametrize("spec", [
+    "", "nope", "paper2",
+    "p_z0=0:1:2,p_x0=0:1:2",                      # missing v_bz
+    "p_z0=0:1:2,p_x0=0:1:2,v_bz=0:1:2,p_z0=0:1:2",  # duplicate
+    "p_z0=0:1:2,p_x0=0:1:2,v_by=0:1:2",            # unknown axis
+    "p_z0=0:1:0,p_x0=0:1:2,v_bz=0:1:2",            # NUM 0
+    "p_z0=0:1:2.5,p_x0=0:1:2,v_bz=0:1:2",          # NUM not an integer
+    "p_z0=0:1:-2,p_x0=0:1:2,v_bz=0:1:2",           # negative NUM
+    "p_z0=1:0:2,p_x0=0:1:2,v_bz=0:1:2",            # START > STOP
+    "p_z0=0:1:1,p_x0=0:1:2,v_bz=0:1:2",            # one value, two ends
+    "p_z0=1:1:3,p_x0=0:1:2,v_bz=0:1:2",            # several values, one end
+    "p_z0=0:1,p_x0=0:1:2,v_bz=0:1:2",              # two fields
+    "p_z0=a:1:2,p_x0=0:1:2,v_bz=0:1:2",            # not a number
+    "p_z0=0:inf:2,p_x0=0:1:2,v_bz=0:1:2",
+    "p_z0=0:1:2,,p_x0=0:1:2,v_bz=0:1:2",
+    "p_z0=0:1:5000,p_x0=0:1:2,v_bz=0:1:2",         # too many values
+])
+def test_bad_grid_specs_raise_value_error(spec):
+    with pytest.raises(ValueError):
+        parse_grid(spec)
+
+
+def test_grid_spec_must_be_a_string():
+    with pytest.raises(TypeError):
+        parse_grid(3)
+
+
+def test_env_kwargs_parsing():
+    kw = parse_env_kwargs("obs_noise_std=0.01, p_y0_range=(-0.2, 0.2),constraints=paper")
+    assert kw == {"obs_noise_std": 0.01, "p_y0_range": (-0.2, 0.2), "constraints": "paper"}
+    assert parse_env_kwargs(None) == {} and parse_env_kwargs(" ") == {}
+    for bad in ("dt", "=1", "dt=0.1,dt=0.2", "p_y0_range=(0,1", "1x=2"):
+        with pytest.raises(ValueError):
+            parse_env_kwargs(bad)
+
+
+@pytest.mark.parametrize("kwargs, exc", [
+    ({"controllers": []}, ValueError),
+    ({"controllers": "lqr"}, TypeError),
+    ({"controllers": ["lqr", "lqr"]}, ValueError),
+    ({"controllers": ["pid"]}, ValueError),
+    ({"dynamics": ["quadratic"]}, ValueError),
+    ({"dynamics": "linear"}, TypeError),
+    ({"episodes_per_cell": 0}, ValueError),
+    ({"seed": -1}, ValueError),
+    ({"env_kwargs": {"dynamics": "linear"}}, ValueError),
+    ({"env_kwargs": {"catch_radius": -1.0}}, ValueError),
+    ({"env_kwargs": {"no_such_field": 1}}, TypeError),
+    ({"grid": "p_z0=-30:0:2,p_x0=0:1:2,v_bz=0:0:1"}, ValueError),  # past the failure bound
+    ({"chunk_cells": 0}, ValueError),
+    ({"executor": "dask"}, ValueError),
+    ({"workers": 0}, ValueError),
+])
+def test_bad_benchmark_arguments_raise_before_running(tmp_path, kwargs, exc):
+    with pytest.raises(exc):
+        run(tmp_path / "out", **kwargs)
+    assert not (tmp_path / "out" / "episodes.csv").exists()
+
+
+# ------------------------------------------------------------------ end to end
+def test_tiny_map_outputs(tmp_path):
+    out = tmp_path / "tiny"
+    res = run(out, controllers=["lqr", "bench_policies:make_lqr"], episodes_per_cell=2, seed=3)
+    rows = read_csv(out / "episodes.csv")
+    assert list(rows[0]) == CSV_COLUMNS and set(REQUIRED) <= set(rows[0])
+    assert len(rows) == 2 * 4 * 2
+    assert {r["controller"] for r in rows} == {"lqr", "bench_policies:make_lqr"}
+    # seeds: recorded, derived from the base seed and the cell/episode index
+    first = [r for r in rows if r["controller"] == "lqr"]
+    assert [int(r["seed"]) for r in first] == [seed_of(3, c, e, 2) for c in range(4) for e in range(2)]
+    for r in rows:
+        assert r["success"] in ("0", "1")
+        if r["success"] == "1":
+            assert float(r["catch_time"]) > 0 and float(r["min_distance"]) <= 0.1
+            assert r["outcome"] == "caught"
+        else:
+            assert math.isnan(float(r["catch_time"])) and float(r["min_distance"]) > 0.1
+        assert float(r["compute_ms_max"]) >= float(r["compute_ms_mean"]) > 0
+        assert int(r["fallbacks"]) == 0 and 1 <= int(r["steps"]) <= 30
+    # the plug-in is the same LQR: identical episodes
+    plug = [r for r in rows if r["controller"] != "lqr"]
+    anon = lambda rs: untimed([{**r, "controller": ""} for r in rs])  # noqa: E731
+    assert anon(first) == anon(plug)
+    assert 0 < sum(int(r["success"]) for r in first) < len(first)  # the tiny grid is not trivial
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["grid"]["spec"] == parse_grid(TINY).spec()
+    assert summary["episodes_per_cell"] == 2 and summary["seed"] == 3
+    assert "numpy" in summary["versions"] and "gymnasium" in summary["versions"]
+    by = {r["controller"]: r for r in summary["results"]}
+    assert by["lqr"]["cells"] == 4 and by["lqr"]["episodes"] == 8
+    assert by["lqr"]["successes"] == sum(int(r["success"]) for r in first)
+    assert by["lqr"]["success_rate"] == pytest.approx(by["lqr"]["successes"] / 8)
+    caught = [float(r["catch_time"]) for r in first if r["success"] == "1"]
+    assert by["lqr"]["mean_catch_time"] == pytest.approx(np.mean(caught))
+    for name in ("success_map_linear.png", "success_diff_linear.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert res.files["map_linear"] == out / "success_map_linear.png"
+
+
+def test_episodes_match_single_env_rollouts(tmp_path):
+    """The batched chunk runner reproduces hand-run single-env episodes exactly."""
+    res = run(tmp_path / "m", grid=SMALL, episodes_per_cell=2, seed=5, chunk_cells=4,
+              env_kwargs={"obs_noise_std": 0.01})
+    assert 0 < sum(r["success"] for r in res.rows) < len(res.rows)
+    env = BallCatchEnv(obs_noise_std=0.01)
+    lqr = LQRController(env.model)
+    for r in res.rows:
+        obs, info = env.reset(seed=r["seed"], options={k: r[k] for k in ("p_z0", "p_x0", "v_bz")})
+        assert info["p_y0"] == r["p_y0"]
+        dmin, steps = np.inf, 0
+        while True:
+            obs, _, term, trunc, info = env.step(lqr.predict(obs)[0])
+            steps += 1
+            dmin = min(dmin, info["distance"])
+            if term or trunc:
+                break
+        assert r["success"] == int(info["is_success"]) and r["steps"] == steps
+        assert r["min_distance"] == pytest.approx(dmin, rel=1e-12)
+        assert r["constraint_violations"] == info["constraint_violations"]
+        if info["is_success"]:
+            assert r["catch_time"] == pytest.approx(info["catch_time"], rel=1e-12)
+            assert r["catch_speed"] == pytest.approx(info["catch_speed"], rel=1e-12)
+
+
+def test_nonlinear_and_both_plants(tmp_path):
+    res = run(tmp_path / "nl", grid=SMALL, dynamics=["linear", "nonlinear"])
+    assert {r["dynamics"] for r in res.rows} == {"linear", "nonlinear"}
+    assert len(res.rows) == 2 * 18
+    lin = [r["success"] for r in res.rows if r["dynamics"] == "linear"]
+    nl = [r["success"] for r in res.rows if r["dynamics"] == "nonlinear"]
+    assert lin != nl  # the plants differ
+    assert {(r["controller"], r["dynamics"]) for r in res.summary["results"]} == {
+        ("lqr", "linear"), ("lqr", "nonlinear")}
+    assert (tmp_path / "nl" / "success_map_nonlinear.png").is_file()
+
+
+# ------------------------------------------------------------------ plug-ins
+def test_plugin_forms(tmp_path):
+    """An object with predict, a zero-arg factory, a model factory, a non-batched policy."""
+    res = run(tmp_path / "p", grid=SMALL, controllers=["lqr", "bench_policies:coast",
+                                                        "bench_policies:coast_instance",
+                                                        "bench_policies:SingleObservationLQR"])
+    by = {}
+    for r in res.rows:
+        by.setdefault(r["controller"], []).append(r)
+    strip = lambda rs: untimed([{**r, "controller": "", "fallbacks": 0} for r in rs])  # noqa: E731
+    assert strip(by["bench_policies:SingleObservationLQR"]) == strip(by["lqr"])
+    assert strip(by["bench_policies:coast"]) == strip(by["bench_policies:coast_instance"])
+    assert strip(by["bench_policies:coast"]) != strip(by["lqr"])
+    # fallbacks are counted from last_info: the coasting policy reports one per step
+    assert all(r["fallbacks"] == r["steps"] for r in by["bench_policies:coast"])
+    assert all(r["fallbacks"] == 0 for r in by["lqr"])
+
+
+@pytest.mark.parametrize("spec, exc", [
+    ("no_such_module_xyz:policy", ImportError),
+    ("bench_policies:no_such_attr", ImportError),
+    ("missing/agent.zip", FileNotFoundError),
+])
+def test_unavailable_plugins_fail_early(tmp_path, spec, exc):
+    with pytest.raises(exc):
+        run(tmp_path / "x", controllers=[spec])
+
+
+def test_plugin_without_predict_raises(tmp_path):
+    with pytest.raises(TypeError, match="neither an object with predict"):
+        run(tmp_path / "x", controllers=["bench_policies:not_a_policy"])
+    assert not (tmp_path / "x" / "cells").exists()
+    with pytest.raises(ChunkFailures, match="no predict method"):
+        run(tmp_path / "y", controllers=["bench_policies:returns_none"])
+
+
+def test_sb3_zip_policy(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import controllers
+
+    try:
+        controllers.PPOPolicy  # noqa: B018
+    except (ImportError, AttributeError):
+        pytest.skip("controllers.PPOPolicy is not available yet")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(DummyVecEnv([lambda: BallCatchEnv()]))
+    agent = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [8]})
+    bare = tmp_path / "bare_agent.zip"
+    normed = tmp_path / "normed_agent.zip"
+    agent.save(bare)
+    agent.save(normed)
+    venv.save(tmp_path / "normed_agent_vecnormalize.pkl")
+    res = run(tmp_path / "z", controllers=[str(bare), str(normed)])
+    assert {r["controller"] for r in res.rows} == {"bare_agent", "normed_agent"}
+    assert controller_label(str(bare)) == "bare_agent" and len(res.rows) == 8
+    # the bare zip acts on raw observations: replay its first episode by hand
+    r = next(r for r in res.rows if r["controller"] == "bare_agent")
+    replay = PPO.load(bare, device="cpu")
+    env = BallCatchEnv()
+    obs, _ = env.reset(seed=r["seed"], options={k: r[k] for k in ("p_z0", "p_x0", "v_bz")})
+    steps, done = 0, False
+    while not done:
+        obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
+        steps, done = steps + 1, term or trunc
+    assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
+
+
+def test_ppo_builtin_availability_is_checked_up_front(tmp_path):
+    try:
+        check_available("ppo", ("linear",))
+    except ImportError as exc:
+        assert "ppo" in str(exc)
+        with pytest.raises(ImportError, match="ppo"):
+            run(tmp_path / "x", controllers=["lqr", "ppo"])
+        assert not (tmp_path / "x" / "cells").exists()  # nothing ran
+    else:
+        res = run(tmp_path / "x", controllers=["ppo"])
+        assert len(res.rows) == 4
+
+
+def test_mpc_controller_records_fallbacks_and_compute(tmp_path):
+    try:
+        check_available("mpc")
+    except ImportError as exc:
+        pytest.skip(f"controllers.MPCController not available yet: {exc}")
+    res = run(tmp_path / "mpc", controllers=["mpc", "lqr"])
+    mpc = [r for r in res.rows if r["controller"] == "mpc"]
+    assert len(mpc) == 4
+    assert all(r["compute_ms_mean"] > 0 and r["fallbacks"] >= 0 for r in mpc)
+    assert (tmp_path / "mpc" / "success_diff_linear.png").is_file()
+
+
+# ------------------------------------------------------------------ resume
+def test_resume_after_crash_skips_finished_chunks(tmp_path, monkeypatch):
+    spec = "bench_policies:crashing"
+    full = run(tmp_path / "full", grid=SMALL, controllers=[spec], chunk_cells=2, episodes_per_cell=2)
+    n_chunks = math.ceil(18 / 2)
+    assert full.chunks_run == n_chunks
+
+    out = tmp_path / "crashed"
+    monkeypatch.setenv(bench_policies.CRASH_ENV, "0.5")  # the 6 cells with p_x0 = 0.5 crash
+    with pytest.raises(ChunkFailures) as info:
+        run(out, grid=SMALL, controllers=[spec], chunk_cells=2, episodes_per_cell=2)
+    failed = len(info.value.failures)
+    assert 0 < failed < n_chunks
+    assert not (out / "episodes.csv").exists()
+    stored = ResultStore(out).load()
+    assert len(list((out / "cells").glob("*.csv"))) == n_chunks - failed
+    assert all(r["p_x0"] != 0.5 for rows in stored.values() for r in rows)
+
+    monkeypatch.delenv(bench_policies.CRASH_ENV)
+    resumed = run(out, grid=SMALL, controllers=[spec], chunk_cells=2, episodes_per_cell=2)
+    assert resumed.chunks_run == failed
+    assert resumed.cells_reused == 18 - sum(len(c.cells) for c, _ in info.value.failures)
+    assert untimed(read_csv(out / "episodes.csv")) == untimed(read_csv(tmp_path / "full" / "episodes.csv"))
+    # a third run reuses everything
+    before = read_csv(out / "episodes.csv")
+    again = run(out, grid=SMALL, controllers=[spec], chunk_cells=2, episodes_per_cell=2)
+    assert again.chunks_run == 0 and again.cells_reused == 18
+    assert read_csv(out / "episodes.csv") == before  # timings included: nothing was recomputed
+
+
+def test_interrupt_keeps_finished_chunks(tmp_path):
+    out = tmp_path / "int"
+    done = []
+
+    def interrupt(chunk, rows):
+        done.append(chunk)
+        if len(done) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run(out, grid=SMALL, chunk_cells=4, on_chunk_done=interrupt)
+    assert len(list((out / "cells").glob("*.csv"))) == 3
+    assert not list((out / "cells").glob(".*tmp"))  # no partial files
+    resumed = run(out, grid=SMALL, chunk_cells=4)
+    assert resumed.chunks_run == math.ceil(18 / 4) - 3 and resumed.cells_reused == 12
+
+
+def test_changed_config_does_not_reuse_cells(tmp_path):
+    out = tmp_path / "cfg"
+    base = run(out, grid=SMALL)
+    assert base.chunks_run > 0
+    for kw in ({"env_kwargs": {"catch_radius": 0.2}}, {"seed": 1}, {"episodes_per_cell": 2},
+               {"dynamics": ["nonlinear"]}):
+        res = run(out, grid=SMALL, **kw)
+        assert res.cells_reused == 0, kw
+    bigger = run(out, grid=SMALL, env_kwargs={"catch_radius": 0.2})
+    assert bigger.chunks_run == 0
+    wide = [r["success"] for r in bigger.rows]
+    assert sum(wide) >= sum(r["success"] for r in base.rows)
+    # unchanged config after all that: still fully reused, same results
+    again = run(out, grid=SMALL)
+    assert again.chunks_run == 0 and untimed(again.rows) == untimed(base.rows)
+
+
+# ------------------------------------------------------------------ determinism, executors
+def test_same_seed_same_csv_other_seed_other_draws(tmp_path):
+    kw = {"grid": SMALL, "episodes_per_cell": 2, "env_kwargs": {"obs_noise_std": 0.05}}
+    a = run(tmp_path / "a", seed=7, **kw)
+    b = run(tmp_path / "b", seed=7, chunk_cells=5, **kw)  # other chunking: same episodes
+    c = run(tmp_path / "c", seed=8, **kw)
+    csv_a, csv_b = (untimed(read_csv(tmp_path / d / "episodes.csv")) for d in "ab")
+    assert csv_a == csv_b
+    assert [r["p_y0"] for r in a.rows] != [r["p_y0"] for r in c.rows]
+    assert [r["seed"] for r in a.rows] != [r["seed"] for r in c.rows]
+    assert len(b.rows) == len(a.rows) == 36
+
+
+def test_process_pool_matches_inline(tmp_path):
+    kw = {"grid": SMALL, "controllers": ["lqr", "bench_policies:make_lqr"], "chunk_cells": 3}
+    inline = run(tmp_path / "one", workers=1, **kw)
+    pooled = run(tmp_path / "two", workers=2, **kw)
+    assert pooled.chunks_run == inline.chunks_run == 12
+    assert untimed(pooled.rows) == untimed(inline.rows)
+
+
+def test_ray_executor_on_local_ray(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        res = run(tmp_path / "ray", grid=TINY, controllers=["lqr", "bench_policies:make_lqr"],
+                  chunk_cells=2, executor="ray")
+        assert ray.is_initialized()  # an existing Ray is left running
+    finally:
+        ray.shutdown()
+    inline = run(tmp_path / "inline", grid=TINY, controllers=["lqr", "bench_policies:make_lqr"],
+                 chunk_cells=2)
+    assert res.chunks_run == 4
+    assert untimed(res.rows) == untimed(inline.rows)
+    assert res.summary["run"]["executor"] == "ray"
+
+
+# ------------------------------------------------------------------ CLI
+def test_cli_runs_and_reports(tmp_path, capsys):
+    out = tmp_path / "cli"
+    code = main(["--grid", TINY, "--controllers", "lqr", "--policy", "bench_policies:make_lqr",
+                 "--dynamics", "linear,nonlinear", "--episodes-per-cell", "2", "--out", str(out),
+                 "--workers", "1", "--no-progress", "--env-kwargs", "p_y0_range=(-0.1,0.1)"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "lqr" in text and "nonlinear" in text and "bench_policies:make_lqr" in text
+    rows = read_csv(out / "episodes.csv")
+    assert len(rows) == 2 * 2 * 4 * 2
+    assert all(abs(float(r["p_y0"])) <= 0.1 for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env_kwargs"] == {"p_y0_range": [-0.1, 0.1]}
+    assert main(["--grid", TINY, "--controllers", "lqr", "--out", str(out), "--workers", "1",
+                 "--no-progress", "--dynamics", "linear,nonlinear", "--episodes-per-cell", "2",
+                 "--policy", "bench_policies:make_lqr", "--env-kwargs", "p_y0_range=(-0.1,0.1)"]) == 0
+    assert "0 chunk(s) run" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv", [["--grid", "p_z0=1:0:2"], ["--controllers", "pid"],
+                                  ["--env-kwargs", "dt"], ["--controllers", ""]])
+def test_cli_bad_input_exits_2(tmp_path, capsys, argv):
+    assert main([*argv, "--out", str(tmp_path / "bad"), "--no-progress", "--workers", "1"]) == 2
+    assert "error" in capsys.readouterr().err
+
+
+def test_columns_are_complete():
+    assert set(REQUIRED) <= set(COLUMNS) and "cell_key" not in CSV_COLUMNS
