@@ -28,7 +28,7 @@ AXES = ("p_z0", "p_x0", "v_bz")
 # ``default``: where the physical-constraint MPC's success frontier lies (neither all
 # success nor all failure), small enough to map three controllers in well under a minute.
 PRESETS: dict[str, str] = {
-    "default": "p_z0=-4:4:17,p_x0=-5:5:11,v_bz=-3:6:4",
+    "default": "p_z0=-4:4:17,p_x0=-5:5:21,v_bz=-3:6:4",
     "paper": "p_z0=-8:8:9,p_x0=-8:8:9,v_bz=-2:10:7",
 }
 

@@ -364,8 +364,10 @@ def run_benchmark(
                     chunks.append(Chunk(spec, d, env_json, tuple((i, *cells[i]) for i in todo),
                                         tuple(seeds[i] for i in todo), tuple(keys[i] for i in todo)))
     logger.info("%d cell result(s) reused from %s, %d chunk(s) to run", reused, store.dir, len(chunks))
+    t_exec = time.perf_counter()
     n_run = run_chunks(chunks, store, executor=executor, workers=workers, ray_address=ray_address,
                        progress=progress, on_chunk_done=on_chunk_done)
+    t_exec = time.perf_counter() - t_exec
 
     stored = store.load()
     rows: list[dict[str, Any]] = []
@@ -397,11 +399,10 @@ def run_benchmark(
         "env_config": {d: configs[d].to_dict() for d in dynamics},
         "results": results,
         "run": {"executor": executor, "workers": workers, "chunk_cells": chunk_cells,
-                "chunks_run": n_run, "cells_reused": reused,
+                "chunks_run": n_run, "cells_reused": reused, "execute_s": round(t_exec, 3),
                 "wall_time_s": round(time.perf_counter() - t_start, 3)},
         "versions": _versions(),
     }
-    _write_text(files["summary"], json.dumps(summary, indent=2, default=_json_default) + "\n")
     if plots:
         maps = rate_maps(rows, grid)
         for d in dynamics:
@@ -409,6 +410,8 @@ def run_benchmark(
             diff = plot_difference_maps(maps, grid, labels, d, out / f"success_diff_{d}.png")
             if diff is not None:
                 files[f"diff_{d}"] = diff
+    summary["run"]["wall_time_s"] = round(time.perf_counter() - t_start, 3)
+    _write_text(files["summary"], json.dumps(summary, indent=2, default=_json_default) + "\n")
     logger.info("success map written to %s in %.1f s", out, time.perf_counter() - t_start)
     return BenchmarkResult(rows, summary, files, n_run, reused)
 

@@ -1,0 +1,72 @@
+"""Wall time of the default success map, and its speed-up from 1 to 2 workers, in one run.
+
+    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default]
+
+Runs ``ballcatch-benchmark`` end to end as a subprocess (interpreter start, imports,
+episodes, CSV/JSON/PNG output) into fresh temporary directories, once with
+``--workers 1`` and once with ``--workers 2``, and prints both wall times and their
+ratio (goal: the default map with mpc, lqr and ppo in <= 60 s on 2 cores, speed-up
+>= 1.8). Controllers that are not available (e.g. ppo before its shipped agents
+exist) are left out, with a note. Prints only; nothing here asserts timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.policies import check_available
+
+
+def available(controllers: list[str]) -> list[str]:
+    out = []
+    for c in controllers:
+        try:
+            check_available(c)
+            out.append(c)
+        except (ImportError, TypeError, FileNotFoundError) as exc:
+            print(f"note: leaving out {c}: {exc}")
+    return out
+
+
+def time_cli(args: list[str], out: Path) -> tuple[float, float, str]:
+    """End-to-end wall time, episode-execution time (from summary.json) and stdout of one CLI run."""
+    cmd = [sys.executable, "-m", "benchmarks.success_map", *args, "--out", str(out), "--no-progress"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+    execute = json.loads((out / "summary.json").read_text())["run"]["execute_s"]
+    return elapsed, execute, proc.stdout
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--controllers", default="mpc,lqr,ppo")
+    p.add_argument("--grid", default="default")
+    p.add_argument("--dynamics", default="linear")
+    args = p.parse_args(argv)
+    controllers = available([c for c in args.controllers.split(",") if c])
+    if not controllers:
+        print("no controller available")
+        return
+    common = ["--grid", args.grid, "--controllers", ",".join(controllers), "--dynamics", args.dynamics]
+    with tempfile.TemporaryDirectory(prefix="ballcatch-speed-") as tmp:
+        t1, e1, _ = time_cli([*common, "--workers", "1"], Path(tmp) / "w1")
+        t2, e2, table = time_cli([*common, "--workers", "2"], Path(tmp) / "w2")
+    print(f"success map, grid {args.grid!r}, controllers {','.join(controllers)}, plant {args.dynamics}")
+    print(table.rstrip())
+    print("                 end to end   episodes only (worker start-up included)")
+    print(f"1 worker      : {t1:9.2f} s   {e1:9.2f} s")
+    print(f"2 workers     : {t2:9.2f} s   {e2:9.2f} s   (goal <= 60 s end to end for mpc,lqr,ppo)")
+    print(f"speed-up      : {t1 / t2:9.2f}x   {e1 / e2:9.2f}x   (goal >= 1.8x)")
+
+
+if __name__ == "__main__":
+    main()
