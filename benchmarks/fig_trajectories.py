@@ -226,7 +226,7 @@ def _plot_sweep(out_dir: str | Path, name: str, title: str,
         axes[0, j].set_title(f"{_PRESET_TITLE[preset]}; {case_label(DEFAULT_CASE)}", fontsize=9)
         axes[0, j].legend(fontsize=8)
         if _all_coincide([ro for _, ro in runs[preset]]):
-            axes[0, j].text(0.03, 0.05, "all variants give the same trajectory",
+            axes[0, j].text(0.03, 0.95, "all variants give the same trajectory", va="top",
                             transform=axes[0, j].transAxes, fontsize=9,
                             bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.6"})
     _label_axes(axes, ["thrust f [m/s$^2$]"] if thrust else [r for _, r in _STATE_ROWS])
