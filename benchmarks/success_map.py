@@ -41,7 +41,7 @@ import numpy as np
 from ballcatch_env import DYNAMICS, BallCatchConfig
 
 from .episodes import COLUMNS, Chunk
-from .executors import EXECUTORS, ResultStore, run_chunks
+from .executors import EXECUTORS, ChunkFailures, ResultStore, run_chunks
 from .grid import Grid, parse_grid
 from .plots import plot_difference_maps, plot_success_maps, rate_maps
 from .policies import check_available, controller_label, fingerprint, validate_spec
@@ -456,9 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", default="default",
                    help="preset (default, paper) or 'p_z0=START:STOP:NUM,p_x0=...,v_bz=...' "
                         "(NUM evenly spaced values, ends included)")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+    p.add_argument("--controllers", default=None,
                    help="comma list of mpc, lqr, ppo (also module:attr or .zip); '' for none "
-                        "(default: %(default)s)")
+                        f"(default: {','.join(DEFAULT_CONTROLLERS)}, leaving out, with a warning, any "
+                        "that is not available)")
     p.add_argument("--policy", action="append", default=[], metavar="MODULE:ATTR|PATH.zip",
                    help="extra controller: an object with predict, a zero-arg callable returning one, "
                         "a callable taking the env's model, or an SB3 PPO zip (repeatable)")
@@ -478,13 +479,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _available_defaults(dynamics: list[str]) -> list[str]:
+    """The default controllers that can be built; warns about the others."""
+    out = []
+    for spec in DEFAULT_CONTROLLERS:
+        try:
+            check_available(spec, tuple(d for d in dynamics if d in DYNAMICS) or ("linear",))
+            out.append(spec)
+        except ImportError as exc:
+            print(f"ballcatch-benchmark: warning: leaving out {spec}: {exc}", file=sys.stderr)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ballcatch-benchmark``; returns the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        controllers = _csv_list(args.controllers) + list(args.policy)
+        if args.controllers is None:
+            controllers = _available_defaults(_csv_list(args.dynamics))
+        else:
+            controllers = _csv_list(args.controllers)
+        controllers += list(args.policy)
         result = run_benchmark(
             args.out, grid=args.grid, controllers=controllers, dynamics=_csv_list(args.dynamics),
             episodes_per_cell=args.episodes_per_cell, seed=args.seed,
@@ -494,6 +511,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, TypeError, ImportError, FileNotFoundError) as exc:
         print(f"ballcatch-benchmark: error: {exc}", file=sys.stderr)
         return 2
+    except ChunkFailures as exc:
+        print(f"ballcatch-benchmark: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"ballcatch-benchmark: interrupted; finished chunks are kept in {Path(args.out) / 'cells'}, "
+              "rerun the same command to resume", file=sys.stderr)
+        return 130
     s = result.summary
     print(f"grid {s['grid']['name']} ({s['grid']['spec']}), {result.summary['episodes_per_cell']} "
           f"episode(s)/cell, seed {s['seed']}; {result.chunks_run} chunk(s) run, "

@@ -431,6 +431,28 @@ def test_cli_runs_and_reports(tmp_path, capsys):
     assert "0 chunk(s) run" in capsys.readouterr().out
 
 
+def test_cli_default_controllers_leave_out_unavailable_ones(tmp_path, capsys):
+    assert main(["--grid", TINY, "--out", str(tmp_path / "d"), "--workers", "1", "--no-progress",
+                 "--no-plots"]) == 0
+    captured = capsys.readouterr()
+    ran = {r["controller"] for r in read_csv(tmp_path / "d" / "episodes.csv")}
+    assert "lqr" in ran
+    for spec in ("mpc", "ppo"):
+        try:
+            check_available(spec)
+            assert spec in ran
+        except ImportError:
+            assert spec not in ran and f"leaving out {spec}" in captured.err
+
+
+def test_cli_chunk_failure_exits_1(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv(bench_policies.CRASH_ENV, "1.0")
+    assert main(["--grid", TINY, "--controllers", "bench_policies:crashing", "--chunk-cells", "1",
+                 "--out", str(tmp_path / "f"), "--workers", "1", "--no-progress"]) == 1
+    assert "rerun resumes" in capsys.readouterr().err
+    assert len(list((tmp_path / "f" / "cells").glob("*.csv"))) == 2  # the p_x0 = 0 cells
+
+
 @pytest.mark.parametrize("argv", [["--grid", "p_z0=1:0:2"], ["--controllers", "pid"],
                                   ["--env-kwargs", "dt"], ["--controllers", ""]])
 def test_cli_bad_input_exits_2(tmp_path, capsys, argv):
