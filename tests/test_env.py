@@ -341,3 +341,15 @@ def test_extreme_actions_keep_observation_in_space():
                 assert env.observation_space.contains(obs)
                 assert not trunc
             assert info["out_of_bounds"]
+
+
+def test_env_truncates_at_its_own_duration_without_time_limit():
+    env = make(dt=0.02, max_episode_steps=None)
+    env.reset(seed=0, options={"p_z0": 5.0, "p_x0": 5.0, "v_bz": 0.0, "p_y0": 0.0})
+    steps = 0
+    while True:
+        steps += 1
+        *_, term, trunc, _ = env.step(np.array([-1, 0, 0], np.float32))
+        if term or trunc:
+            break
+    assert trunc and not term and steps == 75  # 1.5 s at dt = 0.02 s
