@@ -161,9 +161,11 @@ class BallCatchEnv(gym.Env):
     ## Arguments
     Every field of :class:`BallCatchConfig` is a keyword argument, e.g.
     ``gym.make("BallCatch-v0", dt=0.02, dynamics="nonlinear")``; plus ``render_mode``
-    (``"rgb_array"`` or ``"human"``). With a non-default ``dt`` or
-    ``episode_duration`` pass ``max_episode_steps=None`` to ``gym.make``: the env
-    truncates at its own duration.
+    (``"rgb_array"`` or ``"human"``). The registration's ``max_episode_steps=30`` is
+    1.5 s at the default dt; with another ``dt`` or ``episode_duration`` pass the
+    matching ``max_episode_steps=round(episode_duration / dt)`` to ``gym.make`` (the
+    env itself always truncates at ``episode_duration``; gymnasium's TimeLimit cannot
+    see the kwargs).
 
     ## Version History
     * v0: initial release.

@@ -343,8 +343,9 @@ def test_extreme_actions_keep_observation_in_space():
             assert info["out_of_bounds"]
 
 
-def test_env_truncates_at_its_own_duration_without_time_limit():
-    env = make(dt=0.02, max_episode_steps=None)
+@pytest.mark.parametrize("direct", [True, False])
+def test_env_truncates_at_its_own_duration(direct):
+    env = BallCatchEnv(dt=0.02) if direct else make(dt=0.02, max_episode_steps=75)
     env.reset(seed=0, options={"p_z0": 5.0, "p_x0": 5.0, "v_bz": 0.0, "p_y0": 0.0})
     steps = 0
     while True:
