@@ -75,7 +75,9 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
             ax = axes[i, j]
             image = ax.imshow(m[i], origin="lower", extent=_extent(grid), aspect="auto",
                               cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
-            ax.set_title(f"{name}, v_bz = {v_bz:g} m/s", fontsize=9)
+            mean = np.nanmean(m[i]) if np.isfinite(m[i]).any() else float("nan")
+            ax.set_title(f"{name}, v_bz = {v_bz:g} m/s ({mean:+.0%})" if vmin < 0
+                         else f"{name}, v_bz = {v_bz:g} m/s ({mean:.0%})", fontsize=9)
             if i == n_rows - 1:
                 ax.set_xlabel("p_x0 [m]")
             if j == 0:
