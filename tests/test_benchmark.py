@@ -374,6 +374,19 @@ def test_changed_config_does_not_reuse_cells(tmp_path):
     assert again.chunks_run == 0 and untimed(again.rows) == untimed(base.rows)
 
 
+def test_changed_plugin_code_does_not_reuse_cells(tmp_path, monkeypatch):
+    src = tmp_path / "src"
+    src.mkdir()
+    module = src / "bench_tmp_plugin.py"
+    module.write_text("from controllers import LQRController as make\n")
+    monkeypatch.syspath_prepend(str(src))
+    out = tmp_path / "out"
+    assert run(out, controllers=["bench_tmp_plugin:make"]).cells_reused == 0
+    assert run(out, controllers=["bench_tmp_plugin:make"]).cells_reused == 4
+    module.write_text("from controllers import LQRController as make  # edited\n")
+    assert run(out, controllers=["bench_tmp_plugin:make"]).cells_reused == 0
+
+
 # ------------------------------------------------------------------ determinism, executors
 def test_same_seed_same_csv_other_seed_other_draws(tmp_path):
     kw = {"grid": SMALL, "episodes_per_cell": 2, "env_kwargs": {"obs_noise_std": 0.05}}
