@@ -80,13 +80,16 @@ def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
     if spec == "mpc":
         _import_attr("controllers", "MPCController", "the mpc controller")
     elif spec == "ppo":
-        cls = _import_attr("controllers", "PPOPolicy", "the ppo controller")
+        _import_attr("controllers", "PPOPolicy", "the ppo controller")
+        # Check the shipped files without loading them: that would import torch here,
+        # in the main process, for nothing (the workers load the agents).
+        from controllers.ppo import AGENTS_DIR
+
         for d in dynamics:
-            try:
-                cls.load(_ppo_agent(d))
-            except (ValueError, OSError) as exc:
-                raise ImportError(f"the ppo controller cannot load the shipped agent {_ppo_agent(d)!r} "
-                                  f"({exc}); choose other controllers, e.g. --controllers mpc,lqr") from exc
+            path = AGENTS_DIR / f"{_ppo_agent(d)}.zip"
+            if not path.is_file():
+                raise ImportError(f"the ppo controller needs the shipped agent {_ppo_agent(d)!r}, which is "
+                                  f"missing ({path}); choose other controllers, e.g. --controllers mpc,lqr")
     elif _is_zip(spec):
         if not Path(spec).is_file():
             raise FileNotFoundError(f"policy zip {spec!r} does not exist")

@@ -298,6 +298,37 @@ def test_ppo_builtin_availability_is_checked_up_front(tmp_path):
         assert len(res.rows) == 4
 
 
+def test_ppo_builtin_loads_the_agent_of_each_plant(tmp_path, monkeypatch):
+    """``ppo`` means PPOPolicy.load("default") on the linear plant, .load("nonlinear") on the other."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import benchmarks.episodes
+    import controllers.ppo
+
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    for name in ("default", "nonlinear"):
+        venv = VecNormalize(DummyVecEnv([lambda: BallCatchEnv()]))
+        PPO("MlpPolicy", venv, n_steps=64, batch_size=32, seed=0, device="cpu",
+            policy_kwargs={"net_arch": [8]}).save(agents / f"{name}.zip")
+        venv.save(agents / f"{name}_vecnormalize.pkl")
+    monkeypatch.setattr(controllers.ppo, "AGENTS_DIR", agents)
+    monkeypatch.setattr(benchmarks.episodes, "_CONTROLLERS", {})
+    loaded = []
+    real_load = controllers.ppo.PPOPolicy.load.__func__
+
+    def spy(cls, name_or_path="default", device="cpu"):
+        loaded.append(name_or_path)
+        return real_load(cls, name_or_path, device)
+
+    monkeypatch.setattr(controllers.ppo.PPOPolicy, "load", classmethod(spy))
+    res = run(tmp_path / "ppo", controllers=["ppo"], dynamics=["linear", "nonlinear"])
+    assert sorted(loaded) == ["default", "nonlinear"]
+    assert len(res.rows) == 8 and all(r["compute_ms_mean"] > 0 for r in res.rows)
+
+
 def test_mpc_controller_records_fallbacks_and_compute(tmp_path):
     try:
         check_available("mpc")
