@@ -213,7 +213,8 @@ def fingerprint(spec: str) -> str:
     """Hash of the code and weights behind ``spec``, so changed code does not reuse stale cells.
 
     Builtins hash every source file of ``ballcatch_env`` and ``controllers`` (and the
-    shipped agents); a plug-in adds its module's source file, a zip its bytes.
+    shipped agents); a plug-in adds its module's source file (not its imports), a zip
+    its bytes and those of the ``<stem>_vecnormalize.pkl`` beside it.
     """
     h = hashlib.sha256()
     import ballcatch_env
@@ -224,7 +225,8 @@ def fingerprint(spec: str) -> str:
         _hash_files(h, [p for p in root.rglob("*") if p.suffix in (".py", ".zip", ".pkl", ".json")
                         and "__pycache__" not in p.parts])
     if _is_zip(spec):
-        _hash_files(h, [Path(spec)])
+        zip_path = Path(spec)
+        _hash_files(h, [zip_path, zip_path.with_name(zip_path.stem + "_vecnormalize.pkl")])
     elif is_plugin(spec):
         module = sys.modules.get(spec.split(":", 1)[0])
         source = getattr(module, "__file__", None)
