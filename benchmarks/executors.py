@@ -7,7 +7,8 @@ everything the cell's result depends on; a rerun reuses exactly the cells whose 
 finds, whatever chunk they were stored with.
 
 :func:`run_chunks` executes chunks with ``executor="local"`` (a
-``ProcessPoolExecutor`` over ``workers`` spawned processes; in-process for one worker)
+``ProcessPoolExecutor`` of ``workers - 1`` spawned processes plus a worker thread in
+this process)
 or ``executor="ray"`` (Ray tasks on the cluster at ``ray_address``).
 """
 
@@ -21,8 +22,9 @@ import multiprocessing
 import os
 import re
 import sys
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -114,33 +116,52 @@ def _run_chunk_task(chunk: Chunk, sys_path: list[str] | None = None) -> Rows:
     return run_chunk(chunk)
 
 
-def _inline(chunks: list[Chunk]) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
+def _run_inline(chunk: Chunk) -> tuple[Chunk, Rows | None, str | None]:
     import traceback
 
-    for chunk in chunks:
-        try:
-            yield chunk, run_chunk(chunk), None
-        except Exception:  # noqa: BLE001 - reported per chunk, the run goes on
-            yield chunk, None, traceback.format_exc()
+    try:
+        return chunk, run_chunk(chunk), None
+    except Exception:  # noqa: BLE001 - reported per chunk, the run goes on
+        return chunk, None, traceback.format_exc()
 
 
 def _local(chunks: list[Chunk], workers: int) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
-    # spawn: workers start clean (no forked torch/BLAS threads) and inherit sys.path.
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    """``workers - 1`` spawned processes plus a thread of this process, taking chunks in order.
+
+    This process would otherwise sit idle while it waits for results; working in a
+    thread saves one interpreter start and controller build, and starts on the first
+    chunk while the spawned workers are still importing. Each process is handed one
+    chunk at a time, so the last chunks spread evenly.
+    """
+    queue = deque(chunks)
+    procs = (ProcessPoolExecutor(max_workers=workers - 1, mp_context=multiprocessing.get_context("spawn"))
+             if workers > 1 else None)  # spawn: clean workers (no forked threads), same sys.path
+    thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ballcatch-chunk")
+    pending: dict[Any, tuple[Chunk, bool]] = {}  # future -> (chunk, runs in a spawned process)
     try:
-        pending = {pool.submit(_run_chunk_task, c): c for c in chunks}
-        while pending:
+        while queue or pending:
+            in_procs = sum(p for _, p in pending.values())
+            while queue and procs is not None and in_procs < workers - 1:
+                chunk = queue.popleft()
+                pending[procs.submit(_run_chunk_task, chunk)] = (chunk, True)
+                in_procs += 1
+            if queue and in_procs == len(pending):
+                chunk = queue.popleft()
+                pending[thread.submit(_run_inline, chunk)] = (chunk, False)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                chunk = pending.pop(fut)
+                chunk, spawned = pending.pop(fut)
                 exc = fut.exception()
-                if exc is None:
+                if exc is not None:
+                    yield chunk, None, f"{type(exc).__name__}: {exc}"
+                elif spawned:
                     yield chunk, fut.result(), None
                 else:
-                    yield chunk, None, f"{type(exc).__name__}: {exc}"
+                    yield fut.result()
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if procs is not None:
+            procs.shutdown(wait=True, cancel_futures=True)
+        thread.shutdown(wait=True, cancel_futures=True)
 
 
 def _ray(chunks: list[Chunk], address: str | None) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
@@ -191,7 +212,8 @@ def run_chunks(
     store : ResultStore
     executor : {"local", "ray"}
     workers : int, optional
-        Local processes; default ``os.cpu_count()``. One worker runs in-process.
+        Local worker processes; default ``os.cpu_count()``. This process is one of
+        them (a worker thread): ``workers - 1`` processes are spawned.
     ray_address : str, optional
         Ray cluster address; None or ``"local"`` starts a local Ray (unless one is
         already initialized in this process).
@@ -221,8 +243,6 @@ def run_chunks(
         return 0
     if executor == "ray":
         results = _ray(chunks, ray_address)
-    elif workers == 1 or len(chunks) == 1:
-        results = _inline(chunks)
     else:
         results = _local(chunks, min(workers, len(chunks)))
     failures: list[tuple[Chunk, str]] = []
