@@ -13,7 +13,7 @@ from the seed. Episode ``e`` of cell ``c`` (grid order, see :mod:`benchmarks.gri
 seed ``seed * 1_000_000 + c * episodes_per_cell + e``, the same for every controller
 and plant, so maps are paired. Success is the env's ``info["is_success"]``.
 
-Outputs in ``--out``: ``episodes.csv`` (one row per episode), ``summary.json``,
+Outputs in ``--out``: ``episodes.csv`` (one row per episode), ``summary.json``, ``summary.txt``,
 ``success_map_<plant>.png``, ``success_diff_<plant>.png`` and ``cells/`` (the resume
 store: rerunning the same command skips finished cells; any change of controller code,
 plant, env config, grid cell or seeds gives new keys and reruns them).
@@ -75,7 +75,7 @@ class BenchmarkResult:
     summary : dict
         The content of ``summary.json``.
     files : dict
-        Output name -> path (``episodes``, ``summary``, ``map_<plant>``, ``diff_<plant>``).
+        Output name -> path (``episodes``, ``summary``, ``table``, ``map_<plant>``, ``diff_<plant>``).
     chunks_run : int
         Chunks executed in this call (the rest was reused from the store).
     cells_reused : int
@@ -381,10 +381,11 @@ def run_benchmark(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = {"episodes": out / "episodes.csv", "summary": out / "summary.json"}
+    files = {"episodes": out / "episodes.csv", "summary": out / "summary.json", "table": out / "summary.txt"}
     _write_csv(files["episodes"], rows)
     labels = [controller_label(s) for s in controllers]
     results = summarize(rows, grid, labels, dynamics)
+    _write_text(files["table"], format_table(results) + "\n")
     summary = {
         "benchmark": "ballcatch success map",
         "grid": grid.to_dict(),
