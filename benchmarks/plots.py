@@ -67,8 +67,14 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
     import matplotlib.pyplot as plt
 
     n_rows, n_cols = grid.v_bz.num, len(maps)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(0.6 + 2.9 * n_cols, 0.8 + 2.5 * n_rows),
-                             squeeze=False, sharex=True, sharey=True, constrained_layout=True)
+    # Fixed margins in inches (constrained layout would double the drawing time).
+    pw, ph, left, right, top, bottom = 2.6, 2.1, 0.75, 1.15, 0.65, 0.55
+    width = left + right + pw * n_cols + 0.25 * (n_cols - 1)
+    height = top + bottom + ph * n_rows + 0.45 * (n_rows - 1)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(width, height), squeeze=False, sharex=True,
+                             sharey=True, gridspec_kw={
+                                 "left": left / width, "right": 1 - right / width, "top": 1 - top / height,
+                                 "bottom": bottom / height, "wspace": 0.25 / pw, "hspace": 0.45 / ph})
     image = None
     for j, (name, m) in enumerate(maps):
         for i, v_bz in enumerate(grid.v_bz.values):
@@ -82,8 +88,11 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
                 ax.set_xlabel("p_x0 [m]")
             if j == 0:
                 ax.set_ylabel("p_z0 [m]")
-    fig.colorbar(image, ax=axes, shrink=min(1.0, 3.0 / n_rows), label=cbar_label)
-    fig.suptitle(title)
+    span = min(1 - (top + bottom) / height, 3 * ph / height)
+    cax = fig.add_axes((1 - (right - 0.25) / width, 0.5 * (1 - span) + 0.5 * (bottom - top) / height,
+                        0.18 / width, span))
+    fig.colorbar(image, cax=cax, label=cbar_label)
+    fig.suptitle(title, y=1 - 0.12 / height, va="top", fontsize=11)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
