@@ -9,14 +9,14 @@ default:
   vec_env: dummy            # dummy | subproc
   policy: MlpPolicy
   policy_kwargs:
-    net_arch: [64, 64]      # same sizes for the policy and the value network
+    net_arch: [128, 128]    # same sizes for the policy and the value network
     activation_fn: tanh     # tanh | relu | elu | leaky_relu
     log_std_init: -0.5
   learning_rate: 3.0e-4     # a float, or "lin_<float>" for a linear decay to 0
   n_steps: 256              # per env: 8 x 256 = 2048 transitions per update
   batch_size: 256
   n_epochs: 10
-  gamma: 0.98               # episodes are 30 steps; the catch bonus is 10
+  gamma: 0.95              # 0.95 / 0.9 learned much faster than 0.98 / 0.99 in tuning (30-step episodes)
   gae_lambda: 0.95
   ent_coef: 0.0
   vf_coef: 0.5
@@ -25,10 +25,10 @@ default:
   target_kl: null
   normalize:                # VecNormalize, saved with the model
     norm_obs: true
-    norm_reward: true
+    norm_reward: false       # raw rewards learned far faster in tuning (0.36 vs 0.09 success at 600k steps)
     clip_obs: 10.0
   torch_threads: 1
-  eval_freq: 50000          # environment steps between evaluations
+  eval_freq: 100000         # environment steps between evaluations
   eval_episodes: 200        # reset(seed=eval_seed + i), i < eval_episodes
   eval_seed: 1000000        # disjoint from the benchmark set (10_000 + i)
 

@@ -35,6 +35,7 @@ import json
 import logging
 import math
 import platform
+import re
 import shlex
 import sys
 import time
@@ -76,6 +77,7 @@ _INT_KEYS = ("n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "ev
 _FLOAT_KEYS = ("gamma", "gae_lambda", "ent_coef", "vf_coef", "clip_range", "max_grad_norm")
 _NORMALIZE_KEYS = frozenset({"norm_obs", "norm_reward", "clip_obs", "clip_reward"})
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+_FLOAT_RE = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 # ------------------------------------------------------------------ configuration
@@ -163,6 +165,8 @@ def parse_overrides(items: Iterable[str] | None) -> dict[str, Any]:
             value = yaml.safe_load(text)
         except yaml.YAMLError as exc:
             raise ValueError(f"override {item!r}: cannot parse value: {exc}") from None
+        if isinstance(value, str) and _FLOAT_RE.fullmatch(value.strip()):
+            value = float(value)  # YAML 1.1 reads "6e-4" (no dot) as a string
         node = out
         for part in parts[:-1]:
             node = node.setdefault(part, {})
