@@ -25,7 +25,7 @@ from ballcatch_env import BallCatchVectorEnv
 
 from .policies import build_controller, controller_label
 
-__all__ = ["COLUMNS", "Chunk", "run_chunk", "PolicyCaller"]
+__all__ = ["COLUMNS", "Chunk", "run_chunk", "PolicyCaller", "warm_up"]
 
 logger = logging.getLogger(__name__)
 
@@ -87,6 +87,22 @@ def _controller(chunk: Chunk, model: Any) -> Any:
     if isinstance(policy, Controller):
         policy.reset()
     return policy
+
+
+def warm_up(configs: list[tuple[str, str, str]]) -> None:
+    """Build (and cache) the controllers of ``(spec, dynamics, env_kwargs JSON)`` ahead of the chunks.
+
+    Errors are left for the chunks to report.
+    """
+    for spec, dynamics, env_kwargs in configs:
+        key = (spec, dynamics, env_kwargs)
+        if key in _CONTROLLERS:
+            continue
+        try:
+            model = BallCatchVectorEnv(num_envs=1, dynamics=dynamics, **json.loads(env_kwargs)).model
+            _CONTROLLERS[key] = build_controller(spec, model, dynamics)
+        except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
+            logger.debug("warm-up of %s (%s) failed: %s", spec, dynamics, exc)
 
 
 class PolicyCaller:

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from .episodes import COLUMNS, Chunk, format_value, parse_row, run_chunk
 
-__all__ = ["EXECUTORS", "ChunkFailures", "ResultStore", "run_chunks"]
+__all__ = ["EXECUTORS", "ChunkFailures", "LocalPool", "ResultStore", "run_chunks"]
 
 logger = logging.getLogger(__name__)
 
@@ -125,17 +125,62 @@ def _run_inline(chunk: Chunk) -> tuple[Chunk, Rows | None, str | None]:
         return chunk, None, traceback.format_exc()
 
 
-def _local(chunks: list[Chunk], workers: int) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
+class LocalPool:
+    """The spawned half of the local executor, started early so that it warms up meanwhile.
+
+    ``workers - 1`` processes (spawn context: clean workers without forked threads,
+    with this process's ``sys.path``), each sent a warm-up task that imports the
+    benchmark and builds the controllers of ``warm`` (see
+    :func:`benchmarks.episodes.warm_up`), so that their start-up overlaps with this
+    process's own imports and planning.
+
+    Parameters
+    ----------
+    workers : int
+        Total local workers including this process (>= 2).
+    warm : list of (spec, dynamics, env_kwargs JSON)
+        Controllers to build ahead.
+    """
+
+    def __init__(self, workers: int, warm: list[tuple[str, str, str]]) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 2:
+            raise ValueError(f"a LocalPool needs workers >= 2, got {workers!r}")
+        self.workers = workers
+        self.executor = ProcessPoolExecutor(max_workers=workers - 1,
+                                            mp_context=multiprocessing.get_context("spawn"))
+        from .episodes import warm_up
+
+        for _ in range(workers - 1):
+            self.executor.submit(warm_up, warm)
+
+    def close(self) -> None:
+        """Cancel queued work and stop the processes (after their current task)."""
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None,
+           ) -> Iterator[tuple[Chunk, Rows | None, str | None]]:
     """``workers - 1`` spawned processes plus a thread of this process, taking chunks in order.
 
     This process would otherwise sit idle while it waits for results; working in a
     thread saves one interpreter start and controller build, and starts on the first
     chunk while the spawned workers are still importing. Each process is handed one
-    chunk at a time, so the last chunks spread evenly.
+    chunk at a time, so the last chunks spread evenly. A given ``pool`` is used (and
+    left open); otherwise one is started and closed here.
     """
     queue = deque(chunks)
-    procs = (ProcessPoolExecutor(max_workers=workers - 1, mp_context=multiprocessing.get_context("spawn"))
-             if workers > 1 else None)  # spawn: clean workers (no forked threads), same sys.path
+    own = pool is None and workers > 1
+    if own:
+        pool = LocalPool(workers, [])
+    if pool is not None:
+        workers = pool.workers
+    procs = pool.executor if pool is not None else None
     thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="ballcatch-chunk")
     pending: dict[Any, tuple[Chunk, bool]] = {}  # future -> (chunk, runs in a spawned process)
     try:
@@ -159,8 +204,8 @@ def _local(chunks: list[Chunk], workers: int) -> Iterator[tuple[Chunk, Rows | No
                 else:
                     yield fut.result()
     finally:
-        if procs is not None:
-            procs.shutdown(wait=True, cancel_futures=True)
+        if own:
+            pool.close()
         thread.shutdown(wait=True, cancel_futures=True)
 
 
@@ -203,6 +248,7 @@ def run_chunks(
     ray_address: str | None = None,
     progress: bool = True,
     on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
+    pool: LocalPool | None = None,
 ) -> int:
     """Run chunks and store each as soon as it finishes.
 
@@ -221,6 +267,9 @@ def run_chunks(
         Show a tqdm bar over cells.
     on_chunk_done : callable, optional
         Called as ``on_chunk_done(chunk, rows)`` after each chunk is stored.
+    pool : LocalPool, optional
+        Already started worker processes for ``executor="local"`` (their count
+        overrides ``workers``); left open.
 
     Returns
     -------
@@ -244,7 +293,7 @@ def run_chunks(
     if executor == "ray":
         results = _ray(chunks, ray_address)
     else:
-        results = _local(chunks, min(workers, len(chunks)))
+        results = _local(chunks, min(workers, len(chunks)), pool)
     failures: list[tuple[Chunk, str]] = []
     stored = 0
     with tqdm(total=sum(len(c.cells) for c in chunks), unit="cell", disable=not progress,

@@ -27,6 +27,7 @@ import csv
 import hashlib
 import json
 import logging
+import os
 import platform
 import sys
 import time
@@ -41,7 +42,7 @@ import numpy as np
 from ballcatch_env import DYNAMICS, BallCatchConfig
 
 from .episodes import COLUMNS, Chunk
-from .executors import EXECUTORS, ChunkFailures, ResultStore, run_chunks
+from .executors import EXECUTORS, ChunkFailures, LocalPool, ResultStore, run_chunks
 from .grid import Grid, parse_grid
 from .plots import plot_difference_maps, plot_success_maps, rate_maps
 from .policies import check_available, controller_label, fingerprint, validate_spec
@@ -181,12 +182,18 @@ def _check_inputs(grid: Grid, controllers: Sequence[str], dynamics: Sequence[str
 
 
 # ---------------------------------------------------------------- planning
-def _cell_key(spec: str, fp: str, config: BallCatchConfig, cell: tuple[float, float, float],
-              seeds: Sequence[int]) -> str:
+def _config_key(spec: str, fp: str, config: BallCatchConfig) -> bytes:
+    """What every cell of one (controller, plant) shares: spec, code fingerprint, env config."""
     payload = {"format": FORMAT_VERSION, "controller": spec, "code": fp,
-               "config": {k: _normalized(v) for k, v in sorted(config.to_dict().items())},
-               "cell": [float(v) for v in cell], "seeds": list(seeds)}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:24]
+               "config": {k: _normalized(v) for k, v in sorted(config.to_dict().items())}}
+    return json.dumps(payload, sort_keys=True).encode()
+
+
+def _cell_key(base: bytes, cell: tuple[float, float, float], seeds: Sequence[int]) -> str:
+    """Key of one cell's result in the store: hash of ``base``, the cell and its seeds."""
+    h = hashlib.sha256(base)
+    h.update(json.dumps({"cell": [float(v) for v in cell], "seeds": list(seeds)}).encode())
+    return h.hexdigest()[:24]
 
 
 def _default_chunk_cells(episodes_per_cell: int) -> int:
@@ -339,13 +346,37 @@ def run_benchmark(
         chunk_cells = _default_chunk_cells(episodes_per_cell)
     if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
         raise ValueError(f"chunk_cells must be a positive integer, got {chunk_cells!r}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    env_json = json.dumps(env_kwargs, sort_keys=True)
+    # Start the worker processes now: they import and build controllers while this
+    # process checks, fingerprints and plans.
+    pool = (LocalPool(workers, [(s, d, env_json) for d in dynamics for s in controllers])
+            if executor == "local" and workers > 1 else None)
+    try:
+        return _run(out, grid, controllers, dynamics, E=episodes_per_cell, seed=seed, env_kwargs=env_kwargs,
+                    env_json=env_json, configs=configs, executor=executor, workers=workers,
+                    ray_address=ray_address, chunk_cells=chunk_cells, progress=progress, plots=plots,
+                    on_chunk_done=on_chunk_done, pool=pool, t_start=t_start)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def _run(out: str | Path, grid: Grid, controllers: list[str], dynamics: list[str], *, E: int, seed: int,
+         env_kwargs: dict[str, Any], env_json: str, configs: dict[str, BallCatchConfig], executor: str,
+         workers: int, ray_address: str | None, chunk_cells: int, progress: bool, plots: bool,
+         on_chunk_done: Callable | None, pool: LocalPool | None, t_start: float) -> BenchmarkResult:
+    """The body of :func:`run_benchmark`, on validated input."""
     for spec in controllers:
         check_available(spec, tuple(dynamics))
     fps = {spec: fingerprint(spec) for spec in controllers}
-    env_json = json.dumps(env_kwargs, sort_keys=True)
 
     cells = grid.cells
-    E = episodes_per_cell
     seeds = [tuple(seed_of(seed, i, e, E) for e in range(E)) for i in range(len(cells))]
     store = ResultStore(out)
     stored = store.load()
@@ -354,7 +385,8 @@ def run_benchmark(
     reused = 0
     for d in dynamics:
         for spec in controllers:
-            keys = [_cell_key(spec, fps[spec], configs[d], cell, s) for cell, s in zip(cells, seeds)]
+            base = _config_key(spec, fps[spec], configs[d])
+            keys = [_cell_key(base, cell, s) for cell, s in zip(cells, seeds)]
             wanted.append((controller_label(spec), keys))
             for begin in range(0, len(cells), chunk_cells):
                 todo = [i for i in range(begin, min(begin + chunk_cells, len(cells)))
@@ -366,7 +398,7 @@ def run_benchmark(
     logger.info("%d cell result(s) reused from %s, %d chunk(s) to run", reused, store.dir, len(chunks))
     t_exec = time.perf_counter()
     n_run = run_chunks(chunks, store, executor=executor, workers=workers, ray_address=ray_address,
-                       progress=progress, on_chunk_done=on_chunk_done)
+                       progress=progress, on_chunk_done=on_chunk_done, pool=pool)
     t_exec = time.perf_counter() - t_exec
 
     stored = store.load()
