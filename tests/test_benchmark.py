@@ -437,6 +437,22 @@ def test_process_pool_matches_inline(tmp_path):
     pooled = run(tmp_path / "two", workers=2, **kw)
     assert pooled.chunks_run == inline.chunks_run == 12
     assert untimed(pooled.rows) == untimed(inline.rows)
+    assert run(tmp_path / "two", workers=2, **kw).chunks_run == 0  # resumes with a pool, too
+
+
+def test_interrupt_with_worker_processes_keeps_finished_chunks(tmp_path):
+    out = tmp_path / "int2"
+    done = []
+
+    def interrupt(chunk, rows):
+        done.append(chunk)
+        if len(done) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run(out, grid=SMALL, chunk_cells=2, workers=2, on_chunk_done=interrupt)
+    assert len(list((out / "cells").glob("*.csv"))) == 2
+    assert run(out, grid=SMALL, chunk_cells=2, workers=2).chunks_run == 9 - 2
 
 
 def test_ray_executor_on_local_ray(tmp_path):
