@@ -23,10 +23,18 @@ __all__ = ["AXES", "PRESETS", "Axis", "Grid", "parse_grid"]
 AXES = ("p_z0", "p_x0", "v_bz")
 """Grid axes, in the order they appear in a spec and in :attr:`Grid.cells`' tuples."""
 
-# Preset specs. ``paper``: the authors' Fig. 13 grid, p_z0 and p_x0 in {-8, -6, ..., 8} m
-# and relative v_z0 in {-10, ..., 2} m/s, i.e. v_bz = -v_z0 in {-2, 0, ..., 10} m/s.
-# ``default``: where the physical-constraint MPC's success frontier lies (neither all
-# success nor all failure), small enough to map three controllers in well under a minute.
+# Preset specs.
+# ``paper``: the authors' Fig. 13 grid, p_z0 and p_x0 in {-8, -6, ..., 8} m and relative
+#   v_z0 in {-10, ..., 2} m/s, i.e. v_bz = -v_z0 in {-2, 0, ..., 10} m/s (567 cells).
+# ``default``: 0.5 m steps over p_z0 in [-4, 4] m and p_x0 in [-5, 5] m, v_bz in
+#   {-3, 0, 3, 6} m/s (1428 cells). Chosen from maps of the MPC (physical constraints,
+#   linear plant) over p_z0, p_x0 in [-6, 6] m and v_bz in [-2, 10] m/s: its success
+#   region is a column below the ball (|p_x0| <= 1 m) plus, once the ball rises, a wide
+#   band above it that ends at |p_x0| ~ 4.5 m; falling balls (v_bz < 0) are caught only
+#   from straight below. The default window shows every part of that frontier in each
+#   slice (slice success 1 %, 11 %, 44 %, 46 %) and maps mpc, lqr and ppo in well under a
+#   minute on two cores; the 0.5 m steps resolve the narrow column the coarse paper
+#   grid (2 m steps) hits or misses by aliasing.
 PRESETS: dict[str, str] = {
     "default": "p_z0=-4:4:17,p_x0=-5:5:21,v_bz=-3:6:4",
     "paper": "p_z0=-8:8:9,p_x0=-8:8:9,v_bz=-2:10:7",
