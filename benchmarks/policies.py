@@ -159,7 +159,19 @@ def build_controller(spec: str, model: Any, dynamics: str) -> Any:
     -------
     object
         Anything with ``predict(obs, state=None, episode_start=None, deterministic=True)``.
+
+    Notes
+    -----
+    If torch has been imported by then, its intra-op threads are set to one for the
+    whole process: batches here are tens of states, and every core already runs a
+    benchmark worker (extra threads made PPO 30x slower in a measurement here).
     """
+    policy = _build(spec, model, dynamics)
+    _single_thread_torch()
+    return policy
+
+
+def _build(spec: str, model: Any, dynamics: str) -> Any:
     validate_spec(spec)
     if spec == "lqr":
         from controllers import LQRController
@@ -169,11 +181,8 @@ def build_controller(spec: str, model: Any, dynamics: str) -> Any:
         return _import_attr("controllers", "MPCController", "the mpc controller")(model)
     if spec == "ppo":
         cls = _import_attr("controllers", "PPOPolicy", "the ppo controller")
-        policy = cls.load(_ppo_agent(dynamics))
-        _single_thread_torch()
-        return policy
+        return cls.load(_ppo_agent(dynamics))
     if _is_zip(spec):
-        _single_thread_torch()
         return _load_zip(Path(spec))
     return _plugin_from_attr(_resolve_plugin_attr(spec), model, spec)
 
@@ -195,8 +204,6 @@ def _load_zip(path: Path) -> Any:
 
 
 def _single_thread_torch() -> None:
-    # Batches here are tens of states: extra torch threads only contend for the cores
-    # that the other benchmark workers use.
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
