@@ -283,6 +283,9 @@ def test_sb3_zip_policy(tmp_path):
         obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
         steps, done = steps + 1, term or trunc
     assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
+    import torch
+
+    assert torch.get_num_threads() == 1  # tiny batches: extra threads only contend with workers
 
 
 def test_ppo_builtin_availability_is_checked_up_front(tmp_path):
