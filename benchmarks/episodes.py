@@ -23,7 +23,7 @@ import numpy as np
 
 from ballcatch_env import BallCatchVectorEnv
 
-from .policies import build_controller, controller_label
+from .policies import build_controller, controller_label, single_thread_torch
 
 __all__ = ["COLUMNS", "Chunk", "run_chunk", "PolicyCaller", "warm_up"]
 
@@ -82,6 +82,7 @@ def _controller(chunk: Chunk, model: Any) -> Any:
     if key not in _CONTROLLERS:
         _CONTROLLERS[key] = build_controller(chunk.controller, model, chunk.dynamics)
     policy = _CONTROLLERS[key]
+    single_thread_torch()  # per thread: chunks may run in a fresh thread with a cached policy
     from controllers import Controller
 
     if isinstance(policy, Controller):

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["BUILTIN", "build_controller", "check_available", "controller_label", "fingerprint",
-           "is_plugin"]
+           "is_plugin", "single_thread_torch"]
 
 logger = logging.getLogger(__name__)
 
@@ -162,12 +162,12 @@ def build_controller(spec: str, model: Any, dynamics: str) -> Any:
 
     Notes
     -----
-    If torch has been imported by then, its intra-op threads are set to one for the
-    whole process: batches here are tens of states, and every core already runs a
-    benchmark worker (extra threads made PPO 30x slower in a measurement here).
+    If torch has been imported by then, its intra-op threads are set to one
+    (:func:`single_thread_torch`): batches here are tens of states, and every core
+    already runs a benchmark worker (extra threads made PPO 30x slower under load).
     """
     policy = _build(spec, model, dynamics)
-    _single_thread_torch()
+    single_thread_torch()
     return policy
 
 
@@ -203,7 +203,12 @@ def _load_zip(path: Path) -> Any:
     return PPO.load(path, device="cpu")
 
 
-def _single_thread_torch() -> None:
+def single_thread_torch() -> None:
+    """One torch intra-op thread for the calling thread, if torch is imported.
+
+    The setting is per thread under OpenMP, so callers repeat it in each thread
+    that runs a policy.
+    """
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)

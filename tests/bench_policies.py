@@ -68,6 +68,23 @@ def crashing(model):
     return _Crashing(model)
 
 
+TORCH_THREADS: list[int] = []
+
+
+class TorchThreads:
+    """LQR that records torch's intra-op thread count at each predict (in TORCH_THREADS)."""
+
+    def __init__(self, model) -> None:
+        import torch
+
+        self.torch = torch
+        self.lqr = LQRController(model)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        TORCH_THREADS.append(self.torch.get_num_threads())
+        return self.lqr.predict(obs)
+
+
 not_a_policy = 42
 
 

@@ -283,9 +283,15 @@ def test_sb3_zip_policy(tmp_path):
         obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
         steps, done = steps + 1, term or trunc
     assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
-    import torch
 
-    assert torch.get_num_threads() == 1  # tiny batches: extra threads only contend with workers
+
+def test_policies_run_with_one_torch_thread(tmp_path):
+    torch = pytest.importorskip("torch")
+    bench_policies.TORCH_THREADS.clear()
+    torch.set_num_threads(2)
+    for _ in range(2):  # the second run reuses the cached policy, in a new worker thread
+        run(tmp_path / f"t{_}", controllers=["bench_policies:TorchThreads"])
+    assert bench_policies.TORCH_THREADS and set(bench_policies.TORCH_THREADS) == {1}
 
 
 def test_ppo_builtin_availability_is_checked_up_front(tmp_path):
