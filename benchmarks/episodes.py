@@ -162,7 +162,8 @@ class PolicyCaller:
                 ok = False
             elapsed = time.perf_counter() - t0
             if ok:
-                self.batched = True
+                if m > 1:  # a batch of one proves nothing
+                    self.batched = True
                 return actions, np.full(m, 1e3 * elapsed / m), _fallbacks(info, m)
             if self.batched:
                 raise ValueError(f"predict returned actions of shape {actions.shape} for {m} observations")
