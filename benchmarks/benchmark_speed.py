@@ -1,6 +1,6 @@
 """Wall time of the default success map, and its speed-up from 1 to 2 workers, in one run.
 
-    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default]
+    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default] [--repeats 1]
 
 Runs ``ballcatch-benchmark`` end to end as a subprocess (interpreter start, imports,
 episodes, CSV/JSON/PNG output) into fresh temporary directories, once with
@@ -51,15 +51,25 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--controllers", default="mpc,lqr,ppo")
     p.add_argument("--grid", default="default")
     p.add_argument("--dynamics", default="linear")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="alternate the 1- and 2-worker runs this often and keep each one's fastest "
+                        "(robust to other load on a shared machine)")
     args = p.parse_args(argv)
+    if args.repeats < 1:
+        p.error("--repeats must be >= 1")
     controllers = available([c for c in args.controllers.split(",") if c])
     if not controllers:
         print("no controller available")
         return
     common = ["--grid", args.grid, "--controllers", ",".join(controllers), "--dynamics", args.dynamics]
+    best: dict[int, tuple[float, float]] = {}
+    table = ""
     with tempfile.TemporaryDirectory(prefix="ballcatch-speed-") as tmp:
-        t1, e1, _ = time_cli([*common, "--workers", "1"], Path(tmp) / "w1")
-        t2, e2, table = time_cli([*common, "--workers", "2"], Path(tmp) / "w2")
+        for r in range(args.repeats):
+            for w in (1, 2):
+                t, e, table = time_cli([*common, "--workers", str(w)], Path(tmp) / f"w{w}-{r}")
+                best[w] = min(best.get(w, (t, e)), (t, e))
+    (t1, e1), (t2, e2) = best[1], best[2]
     print(f"success map, grid {args.grid!r}, controllers {','.join(controllers)}, plant {args.dynamics}")
     print(table.rstrip())
     print("                 end to end   episodes only (worker start-up included)")
