@@ -355,8 +355,9 @@ def run_benchmark(
     env_json = json.dumps(env_kwargs, sort_keys=True)
     # Start the worker processes now: they import and build controllers while this
     # process checks, fingerprints and plans.
+    n_chunks_max = -(-grid.n_cells // chunk_cells) * len(controllers) * len(dynamics)
     pool = (LocalPool(workers, [(s, d, env_json) for d in dynamics for s in controllers])
-            if executor == "local" and workers > 1 else None)
+            if executor == "local" and workers > 1 and n_chunks_max > 1 else None)
     try:
         return _run(out, grid, controllers, dynamics, E=episodes_per_cell, seed=seed, env_kwargs=env_kwargs,
                     env_json=env_json, configs=configs, executor=executor, workers=workers,
