@@ -14,7 +14,7 @@ from .config import BallCatchConfig
 from .dynamics import nonlinear_step
 from .model import LinearModel, linear_model
 
-__all__ = ["BallCatchEnv", "OPTION_KEYS", "IC_BLOCK", "observation_bound", "parse_action",
+__all__ = ["BallCatchEnv", "OPTION_KEYS", "IC_BLOCK", "VIOLATION_TOL", "observation_bound", "parse_action",
            "initial_condition", "scale_uniforms"]
 
 logger = logging.getLogger(__name__)
@@ -23,6 +23,9 @@ OPTION_KEYS = ("p_z0", "p_x0", "v_bz", "p_y0")
 # Initial conditions are drawn from np_random in blocks of this many episodes, so that
 # the vector env can reset many sub-envs per step without a generator call for each.
 IC_BLOCK = 64
+# A state-constraint violation is counted beyond this margin, so that a controller
+# holding a bound exactly (up to solver round-off) is not charged with violating it.
+VIOLATION_TOL = 1e-6
 
 
 def observation_bound(config: BallCatchConfig) -> np.ndarray:
@@ -153,7 +156,7 @@ class BallCatchEnv(gym.Env):
 
     ## Info
     Every step: ``is_success`` (bool), ``distance`` (closest approach within the step,
-    m), ``constraint_violation`` (the new state breaks eq. 15), ``constraint_violations``
+    m), ``constraint_violation`` (the new state breaks eq. 15 by more than 1e-6), ``constraint_violations``
     (count of such steps so far), ``out_of_bounds`` (failure bound crossed). On a catch
     also ``catch_speed`` (m/s) and ``catch_time`` (s since reset). Reset info holds the
     initial condition ``p_z0, p_x0, v_bz, p_y0``.
@@ -258,7 +261,7 @@ class BallCatchEnv(gym.Env):
         self._x = x_new
         self._steps += 1
         px, py, pz, vx, vy, vz, th_, ph_ = x_new
-        vmax, tmax = c.v_max, c.tilt_max
+        vmax, tmax = c.v_max + VIOLATION_TOL, c.tilt_max + VIOLATION_TOL
         violation = abs(vx) > vmax or abs(vy) > vmax or abs(th_) > tmax or abs(ph_) > tmax
         self._violations += violation
         pl, vl, al = c.position_limit, c.velocity_limit, c.angle_limit

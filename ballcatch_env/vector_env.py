@@ -12,7 +12,15 @@ from gymnasium.vector.utils import batch_space
 
 from .config import BallCatchConfig
 from .dynamics import linear_step, nonlinear_step, segment_approach
-from .env import IC_BLOCK, OPTION_KEYS, observation_bound, parse_action, parse_options, scale_uniforms
+from .env import (
+    IC_BLOCK,
+    OPTION_KEYS,
+    VIOLATION_TOL,
+    observation_bound,
+    parse_action,
+    parse_options,
+    scale_uniforms,
+)
 from .model import linear_model
 
 __all__ = ["BallCatchVectorEnv"]
@@ -76,7 +84,7 @@ class BallCatchVectorEnv(VectorEnv):
         self._bound = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3
                                + [c.angle_limit] * 2)[:, None]
         self._cons_rows = np.array([3, 4, 6, 7])  # eq. 15: vx, vy, theta, phi
-        self._cons_lim = np.array([c.v_max, c.v_max, c.tilt_max, c.tilt_max])[:, None]
+        self._cons_lim = np.array([c.v_max, c.v_max, c.tilt_max, c.tilt_max])[:, None] + VIOLATION_TOL
         self._u_scale = self.model.action_scale[:, None]
         self._u_off = self.model.action_offset[:, None]
         self._rngs: list[np.random.Generator] | None = None
