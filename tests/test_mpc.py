@@ -273,3 +273,19 @@ def _cached_mpc(preset):
     if preset not in _CACHE:
         _CACHE[preset] = MPCController(linear_model(BallCatchConfig(constraints=preset)))
     return _CACHE[preset]
+
+
+def test_mpc_closed_loop_respects_state_constraints():
+    """From the env's starts the hard problem stays feasible: no eq. 15 violation counted."""
+    env = gym.make("BallCatch-v0")
+    mpc = MPCController(env.unwrapped.model, solver="daqp")
+    total = softened = 0
+    for i in range(15):
+        obs, _ = env.reset(seed=100 + i)
+        while True:
+            obs, _, term, trunc, info = env.step(mpc.predict(obs)[0])
+            softened += mpc.last_info[0].softened
+            if term or trunc:
+                break
+        total += info["constraint_violations"]
+    assert softened == 0 and total == 0
