@@ -273,16 +273,19 @@ def test_sb3_zip_policy(tmp_path):
     res = run(tmp_path / "z", controllers=[str(bare), str(normed)])
     assert {r["controller"] for r in res.rows} == {"bare_agent", "normed_agent"}
     assert controller_label(str(bare)) == "bare_agent" and len(res.rows) == 8
-    # the bare zip acts on raw observations: replay its first episode by hand
-    r = next(r for r in res.rows if r["controller"] == "bare_agent")
-    replay = PPO.load(bare, device="cpu")
-    env = BallCatchEnv()
-    obs, _ = env.reset(seed=r["seed"], options={k: r[k] for k in ("p_z0", "p_x0", "v_bz")})
-    steps, done = 0, False
-    while not done:
-        obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
-        steps, done = steps + 1, term or trunc
-    assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
+    # the bare zip acts on raw observations, the other through PPOPolicy and its statistics:
+    # replay an episode of each by hand
+    for label, replay in (("bare_agent", PPO.load(bare, device="cpu")),
+                          ("normed_agent", controllers.PPOPolicy.load(normed))):
+        r = [r for r in res.rows if r["controller"] == label][-1]
+        env = BallCatchEnv()
+        obs, _ = env.reset(seed=r["seed"], options={k: r[k] for k in ("p_z0", "p_x0", "v_bz")})
+        steps, done, dmin = 0, False, np.inf
+        while not done:
+            obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
+            steps, done, dmin = steps + 1, term or trunc, min(dmin, info["distance"])
+        assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
+        assert r["min_distance"] == pytest.approx(dmin, rel=1e-6)
 
 
 def test_policies_run_with_one_torch_thread(tmp_path):
