@@ -528,6 +528,8 @@ def _available_defaults(dynamics: list[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ballcatch-benchmark``; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if os.getcwd() not in sys.path:  # `--policy mymodule:attr` from the working directory
+        sys.path.append(os.getcwd())
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
