@@ -26,9 +26,9 @@ TINY_STEPS = 2048
 
 # Regression guards for the shipped agents: success rate on episodes
 # env.reset(seed=10_000 + i), i < 50, of the default env config with each plant.
-# Set a bit below the values measured when the agents were committed (see
-# controllers/agents/*.json); not tuned to pass.
-SHIPPED_SUCCESS_THRESHOLD = {"default": 0.0, "nonlinear": 0.0}
+# Measured when the agents were committed: default 0.84, nonlinear 0.32 (see
+# controllers/agents/*.json); each guard is 3 episodes below; not tuned to pass.
+SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.26}
 SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear"}
 GUARD_EPISODES = 50
 GUARD_SEED = 10_000
@@ -249,9 +249,10 @@ def test_shipped_predict_repeatable_and_batch_consistent(shipped):
     np.testing.assert_allclose(rows, a1, rtol=0, atol=1e-6)
     # lists and float64 are accepted like arrays
     np.testing.assert_allclose(policy.predict(obs[0].tolist())[0], a1[0], rtol=0, atol=1e-6)
-    # a stochastic predict varies around the deterministic one
-    rng_actions = np.stack([policy.predict(obs[0], deterministic=False)[0] for _ in range(8)])
-    assert rng_actions.std(axis=0).max() > 0
+    # deterministic=False samples from the policy's Gaussian (clipped to the box)
+    sampled, _ = policy.predict(obs, deterministic=False)
+    assert sampled.shape == a1.shape and np.all(np.abs(sampled) <= 1.0)
+    assert not np.array_equal(sampled, a1)
 
 
 def test_shipped_success_guard(shipped):
