@@ -169,10 +169,12 @@ def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None,
     """``workers - 1`` spawned processes plus a thread of this process, taking chunks in order.
 
     This process would otherwise sit idle while it waits for results; working in a
-    thread saves one interpreter start and controller build, and starts on the first
-    chunk while the spawned workers are still importing. Each process is handed one
-    chunk at a time, so the last chunks spread evenly. A given ``pool`` is used (and
-    left open); otherwise one is started and closed here.
+    thread saves one interpreter start and starts on a chunk while the spawned workers
+    are still importing. The spawned processes take chunks from the front of the list,
+    the thread from the back: chunks come grouped by controller, so each side builds
+    few controllers (the spawned ones need not import torch for a PPO at the end of
+    the list, say). Each is handed one chunk at a time, so the last chunks spread
+    evenly. A given ``pool`` is used (and left open); otherwise one is started here.
     """
     queue = deque(chunks)
     own = pool is None and workers > 1
@@ -191,7 +193,7 @@ def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None,
                 pending[procs.submit(_run_chunk_task, chunk)] = (chunk, True)
                 in_procs += 1
             if queue and in_procs == len(pending):
-                chunk = queue.popleft()
+                chunk = queue.pop() if procs is not None else queue.popleft()  # see the docstring
                 pending[thread.submit(_run_inline, chunk)] = (chunk, False)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

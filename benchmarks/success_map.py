@@ -353,10 +353,10 @@ def run_benchmark(
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     env_json = json.dumps(env_kwargs, sort_keys=True)
-    # Start the worker processes now: they import and build controllers while this
-    # process checks, fingerprints and plans.
+    # Start the worker processes now: they import and build the first controller (they
+    # take chunks from the front of the list) while this process checks and plans.
     n_chunks_max = -(-grid.n_cells // chunk_cells) * len(controllers) * len(dynamics)
-    pool = (LocalPool(workers, [(s, d, env_json) for d in dynamics for s in controllers])
+    pool = (LocalPool(workers, [(controllers[0], dynamics[0], env_json)])
             if executor == "local" and workers > 1 and n_chunks_max > 1 else None)
     try:
         return _run(out, grid, controllers, dynamics, E=episodes_per_cell, seed=seed, env_kwargs=env_kwargs,
