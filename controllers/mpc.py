@@ -163,7 +163,9 @@ class MPCController(Controller):
     def _solve_one(self, x0: np.ndarray) -> tuple[np.ndarray, SolveInfo]:
         model = self.model
         if self._shortcut_set is not None and self._shortcut_set.contains(x0):
-            return self.K @ x0, SolveInfo("lqr_shortcut", 0, 0.0, False, False, 0.0, True)
+            # K x0 is admissible here up to round-off (e.g. f = -1e-17 under f >= 0).
+            u = np.clip(self.K @ x0, model.u_min, model.u_max)
+            return u, SolveInfo("lqr_shortcut", 0, 0.0, False, False, 0.0, True)
         q, b = self._qp.q(x0), self._qp.b(x0)
         r = self._hard.solve_vectors(q, b)
         iters, t = r.iterations, r.solve_time

@@ -155,7 +155,8 @@ def test_mpc_equals_lqr_inside_terminal_set():
     short = MPCController(model)
     u = short.control(xs[0])
     assert short.last_info[0].lqr_shortcut
-    np.testing.assert_array_equal(u, short.K @ xs[0])
+    np.testing.assert_array_equal(u, np.clip(short.K @ xs[0], model.u_min, model.u_max))
+    np.testing.assert_allclose(u, short.K @ xs[0], atol=1e-12)
 
 
 def test_infeasible_state_is_softened_with_admissible_input():
@@ -263,6 +264,15 @@ def test_any_finite_state_gives_finite_admissible_input(x, preset):
     mpc = _cached_mpc(preset)
     u = mpc.control(np.array(x))
     assert np.all(np.isfinite(u))
+    assert np.all(u >= mpc.model.u_min) and np.all(u <= mpc.model.u_max)
+
+
+def test_shortcut_input_is_admissible_on_the_flat_physical_terminal_set():
+    """Regression (found by hypothesis): K x on the physical X_f was -1e-17 in f."""
+    mpc = _cached_mpc("physical")
+    x = np.array([0.125, 0, 0, 0, 0, 0, 0, 0.0])
+    u = mpc.control(x)
+    assert mpc.last_info[0].lqr_shortcut
     assert np.all(u >= mpc.model.u_min) and np.all(u <= mpc.model.u_max)
 
 
