@@ -529,7 +529,10 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
     logger.info("training PPO on %s (%s) for %d steps, seed %d -> %s", ENV_ID, dynamics, timesteps,
                 seed, out)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=False)
+    try:
+        model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=False)
+    finally:
+        model.logger.close()  # the CSV writer holds progress.csv open
     wall = time.perf_counter() - t0
 
     model.save(out / "model.zip")
