@@ -228,6 +228,9 @@ def summarize(rows: list[dict[str, Any]], grid: Grid, controllers: Sequence[str]
             if not rs:
                 continue
             caught = [r for r in rs if r["success"]]
+            # A catch that kept the paper's state constraints (eq. 15) the whole episode: the
+            # env counts violations but does not prevent them, and learned policies use that.
+            clean = [r for r in caught if r["constraint_violations"] == 0]
             by_v = {}
             for v in grid.v_bz.values.tolist():
                 sel = [r["success"] for r in rs if r["v_bz"] == v]
@@ -238,6 +241,7 @@ def summarize(rows: list[dict[str, Any]], grid: Grid, controllers: Sequence[str]
             out.append({
                 "controller": c, "dynamics": d, "cells": len(per_cell), "episodes": len(rs),
                 "successes": len(caught), "success_rate": len(caught) / len(rs),
+                "clean_successes": len(clean), "clean_success_rate": len(clean) / len(rs),
                 "cells_all_caught": sum(all(v) for v in per_cell.values()),
                 "cells_any_caught": sum(any(v) for v in per_cell.values()),
                 "mean_catch_time": _mean([r["catch_time"] for r in caught]),
@@ -252,16 +256,21 @@ def summarize(rows: list[dict[str, Any]], grid: Grid, controllers: Sequence[str]
 
 
 def format_table(results: list[dict[str, Any]]) -> str:
-    """Fixed-width text table of :func:`summarize`'s records."""
-    head = ("controller", "plant", "cells", "episodes", "success", "rate", "t_catch[s]", "v_catch[m/s]",
-            "ms/step", "ms max", "fallbacks")
+    """Fixed-width text table of :func:`summarize`'s records.
+
+    ``in eq.15`` is the rate of catches in episodes that never broke the paper's state
+    constraints (tilt, horizontal speed).
+    """
+    head = ("controller", "plant", "cells", "episodes", "success", "rate", "in eq.15", "t_catch[s]",
+            "v_catch[m/s]", "ms/step", "ms max", "fallbacks")
     lines = []
     for r in results:
         def f(v: float | None, p: int) -> str:
             return "-" if v is None else f"{v:.{p}f}"
 
         lines.append((r["controller"], r["dynamics"], str(r["cells"]), str(r["episodes"]),
-                      str(r["successes"]), f"{100 * r['success_rate']:.1f}%", f(r["mean_catch_time"], 3),
+                      str(r["successes"]), f"{100 * r['success_rate']:.1f}%",
+                      f"{100 * r['clean_success_rate']:.1f}%", f(r["mean_catch_time"], 3),
                       f(r["mean_catch_speed"], 2), f(r["compute_ms_mean"], 3), f(r["compute_ms_max"], 2),
                       str(r["fallbacks"])))
     widths = [max(len(h), *(len(x[i]) for x in lines)) if lines else len(h) for i, h in enumerate(head)]

@@ -171,6 +171,8 @@ def test_tiny_map_outputs(tmp_path):
     assert by["lqr"]["cells"] == 4 and by["lqr"]["episodes"] == 8
     assert by["lqr"]["successes"] == sum(int(r["success"]) for r in first)
     assert by["lqr"]["success_rate"] == pytest.approx(by["lqr"]["successes"] / 8)
+    clean = sum(r["success"] == "1" and r["constraint_violations"] == "0" for r in first)
+    assert by["lqr"]["clean_successes"] == clean <= by["lqr"]["successes"]
     caught = [float(r["catch_time"]) for r in first if r["success"] == "1"]
     assert by["lqr"]["mean_catch_time"] == pytest.approx(np.mean(caught))
     for name in ("success_map_linear.png", "success_diff_linear.png"):
