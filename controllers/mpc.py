@@ -106,6 +106,7 @@ class MPCController(Controller):
         solver: str = "clarabel",
         soft_weight: float = 1e4,
         lqr_shortcut: bool = True,
+        terminal_soft_weight: float | None = None,
     ) -> None:
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
@@ -135,7 +136,8 @@ class MPCController(Controller):
         qp = build_condensed_qp(model, self.horizon, self.Q, self.R, self.P, self.terminal_set)
         self._qp = qp
         self._hard = make_backend(solver, qp)
-        self._soft = make_backend(solver, soften(qp, soft_weight)) if qp.G.shape[0] else None
+        self._soft = make_backend(solver, soften(qp, soft_weight, terminal_weight=terminal_soft_weight)) \
+            if qp.G.shape[0] else None
         self.last_info: list[SolveInfo] = []
 
     def _lqr_set(self):

@@ -49,7 +49,8 @@ def prediction_matrices(A: np.ndarray, B: np.ndarray, N: int) -> tuple[np.ndarra
 class CondensedQP:
     """Data of the condensed MPC QP; see the module docstring for the form.
 
-    ``n_soft`` trailing variables (if any) are slacks of the softened rows.
+    ``n_soft`` trailing variables (if any) are slacks of the softened rows; the last
+    ``n_terminal`` rows of G are the terminal set's.
     """
 
     H: np.ndarray
@@ -63,6 +64,7 @@ class CondensedQP:
     n_inputs: int
     horizon: int
     n_soft: int = 0
+    n_terminal: int = 0
 
     @property
     def n_var(self) -> int:
@@ -110,7 +112,9 @@ def build_condensed_qp(
         rows_G += [Gk[finite_hi], -Gk[finite_lo]]
         rows_b += [model.x_max[finite_hi], -model.x_min[finite_lo]]
         rows_E += [-Pk[finite_hi], Pk[finite_lo]]
+    n_terminal = 0
     if terminal is not None:
+        n_terminal = terminal.H.shape[0]
         GN, PN = Gamma[-n:], Phi[-n:]
         rows_G.append(terminal.H @ GN)
         rows_b.append(terminal.h)
@@ -121,18 +125,23 @@ def build_condensed_qp(
     lb = np.tile(model.u_min, N)
     ub = np.tile(model.u_max, N)
     return CondensedQP(H=H, F=F, G=G, b0=b0, E=E, lb=lb, ub=ub, c_soft=np.zeros(0),
-                       n_inputs=m, horizon=N)
+                       n_inputs=m, horizon=N, n_terminal=n_terminal)
 
 
-def soften(qp: CondensedQP, weight: float, quadratic: float = 1.0) -> CondensedQP:
+def soften(qp: CondensedQP, weight: float, quadratic: float = 1.0,
+           terminal_weight: float | None = None) -> CondensedQP:
     """Soften every row of G z <= b with a slack s >= 0: G z - s <= b.
 
     The slacks cost ``weight * sum(s) + quadratic / 2 * |s|^2``: an exact penalty
     (where the hard problem is feasible and ``weight`` exceeds its largest
     multiplier, the solution is unchanged); the small quadratic keeps the Hessian
-    positive definite for active-set solvers.
+    positive definite for active-set solvers. ``terminal_weight`` (default
+    ``weight``) prices the terminal-set rows' slacks.
     """
     n_rows, nu = qp.G.shape
+    c = np.full(n_rows, float(weight))
+    if qp.n_terminal and terminal_weight is not None:
+        c[n_rows - qp.n_terminal:] = float(terminal_weight)
     H = np.zeros((nu + n_rows, nu + n_rows))
     H[:nu, :nu] = qp.H
     H[nu:, nu:] = quadratic * np.eye(n_rows)
@@ -140,5 +149,5 @@ def soften(qp: CondensedQP, weight: float, quadratic: float = 1.0) -> CondensedQ
     return CondensedQP(H=H, F=qp.F, G=G, b0=qp.b0, E=qp.E,
                        lb=np.concatenate([qp.lb, np.zeros(n_rows)]),
                        ub=np.concatenate([qp.ub, np.full(n_rows, np.inf)]),
-                       c_soft=np.full(n_rows, float(weight)), n_inputs=qp.n_inputs,
-                       horizon=qp.horizon, n_soft=n_rows)
+                       c_soft=c, n_inputs=qp.n_inputs, horizon=qp.horizon, n_soft=n_rows,
+                       n_terminal=qp.n_terminal)

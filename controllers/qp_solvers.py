@@ -40,12 +40,17 @@ class ClarabelQP:
 
     Tolerances are tightened well below Clarabel's defaults: near the target the
     f >= 0 bound is weakly active and the QP degenerate, where the default 1e-8
-    gaps leave u(0) off by more than 1e-4.
+    gaps leave u(0) off by more than 1e-4. The solver stops at an absolute duality gap
+    of ``tol``, whatever the size of the objective (``tol_gap_rel`` is out of reach by
+    default): the objective is large (1e3-1e5, more with slack penalties) and nearly
+    flat along some input directions, so even a 1e-11 relative gap leaves u(0) up to
+    ~5e-4 off.
     """
 
     name = "clarabel"
 
-    def __init__(self, qp: CondensedQP, tol: float = 1e-11, max_iter: int = 200) -> None:
+    def __init__(self, qp: CondensedQP, tol: float = 1e-11, max_iter: int = 200,
+                 tol_gap_rel: float = 1e-16) -> None:
         import clarabel
 
         self._clarabel = clarabel
@@ -60,7 +65,8 @@ class ClarabelQP:
         s = clarabel.DefaultSettings()
         s.verbose = False
         s.presolve_enable = False  # keeps every row, so b can be updated in place
-        s.tol_gap_abs = s.tol_gap_rel = tol
+        s.tol_gap_abs = tol
+        s.tol_gap_rel = tol_gap_rel
         s.tol_feas = tol
         s.tol_ktratio = 1e-9
         s.max_iter = max_iter
@@ -91,44 +97,53 @@ class ClarabelQP:
 class DaqpQP:
     """DAQP dense dual active-set backend (``pip install daqp``), warm-started.
 
-    The workspace keeps its working set between solves, so consecutive MPC steps
-    start from the previous active set.
+    Each solve starts from the previous solution (``primal_start``), so consecutive MPC
+    steps start from the previous active set. ``daqp.Model.update`` is not used: with
+    updated bounds it returned wrong optima and infeasible points on this QP (DAQP
+    0.11), which the stateless call with a primal start does not. A reported optimum is
+    accepted only if it is primal feasible.
     """
 
     name = "daqp"
+    feasibility_tol = 1e-7
 
-    def __init__(self, qp: CondensedQP, tol: float = 1e-12) -> None:
+    def __init__(self, qp: CondensedQP) -> None:
         try:
             import daqp
         except ImportError as exc:  # pragma: no cover - depends on the install
             raise ImportError("the 'daqp' backend needs the daqp package: pip install 'ballcatch[fast]'") \
                 from exc
+        self._daqp = daqp
         self.qp = qp
-        self.model = daqp.Model()
         big = 1e30  # DAQP takes large finite numbers for missing bounds
-        self._bu_bounds = np.minimum(qp.ub, big)
-        self._bl_bounds = np.maximum(qp.lb, -big)
-        self._n_rows = qp.G.shape[0]
-        self._bu = np.concatenate([self._bu_bounds, qp.b0])
-        self._bl = np.concatenate([self._bl_bounds, np.full(self._n_rows, -big)])
+        self._n_bounds = qp.n_var
+        self._bu = np.concatenate([np.minimum(qp.ub, big), qp.b0])
+        self._bl = np.concatenate([np.maximum(qp.lb, -big), np.full(qp.G.shape[0], -big)])
         self._A = np.ascontiguousarray(qp.G)
         self._H = np.ascontiguousarray(qp.H)
-        self._q0 = qp.q(np.zeros(qp.F.shape[1]))
-        flag, _ = self.model.setup(self._H, self._q0, self._A, self._bu, self._bl)
-        if flag < 0:
-            raise ValueError(f"DAQP setup failed with exit flag {flag}")
-        self.model.settings = {"primal_tol": tol, "dual_tol": tol, "iter_limit": 2000}
+        self._start: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self._start = None
 
     def solve_vectors(self, q: np.ndarray, b: np.ndarray) -> QPResult:
-        self._bu[self._bu_bounds.size:] = b
-        self.model.update(f=q, bupper=self._bu)
+        self._bu[self._n_bounds:] = b
+        kwargs = {} if self._start is None else {"primal_start": self._start}
         t0 = time.perf_counter()
-        z, _, flag, info = self.model.solve()
+        z, _, flag, info = self._daqp.solve(self._H, q, self._A, self._bu, self._bl, **kwargs)
         elapsed = time.perf_counter() - t0
-        ok = flag >= 1
-        return QPResult(z=np.array(z) if ok else None, status=f"daqp exitflag {flag}",
-                        iterations=int(info.get("iterations", 0)) if isinstance(info, dict) else 0,
-                        solve_time=elapsed, ok=ok, infeasible=flag == -1)
+        iterations = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+        if flag < 1:
+            return QPResult(None, f"daqp exitflag {flag}", iterations, elapsed, False, flag == -1)
+        z = np.array(z)
+        violation = max(float(np.max(self._A @ z - b, initial=0.0)),
+                        float(np.max(z - self.qp.ub)), float(np.max(self.qp.lb - z)))
+        if violation > self.feasibility_tol * (1.0 + float(np.max(np.abs(b), initial=0.0))):
+            return QPResult(None, f"daqp exitflag {flag}, infeasible point (violation {violation:.2e})",
+                            iterations, elapsed, False, True)
+        self._start = z
+        return QPResult(z, f"daqp exitflag {flag}", iterations, elapsed, True, False)
 
     def solve(self, x0: np.ndarray) -> QPResult:
         return self.solve_vectors(self.qp.q(x0), self.qp.b(x0))

@@ -299,3 +299,32 @@ def test_mpc_closed_loop_respects_state_constraints():
                 break
         total += info["constraint_violations"]
     assert softened == 0 and total == 0
+
+
+def test_daqp_matches_clarabel_along_paper_closed_loops():
+    """Regression: a warm-started daqp.Model returned infeasible 'optima' on these states.
+
+    Along Clarabel closed loops from far starts of the paper grid (where the terminal
+    constraint makes many steps infeasible), both backends agree on feasibility and u(0).
+    """
+    env = gym.make("BallCatch-v0", constraints="paper")
+    model = env.unwrapped.model
+    clar, fast = MPCController(model), MPCController(model, solver="daqp")
+    steps = softened = 0
+    worst = {False: 0.0, True: 0.0}
+    for k, (pz, px, vb) in enumerate([(-8, -4, -2), (-8, -2, -2), (-6, -4, -2), (-4, -4, -2),
+                                      (2, 6, 4), (-2, 3, 6), (6, -6, 10), (0, 8, 0)]):
+        obs, _ = env.reset(seed=k, options={"p_z0": pz, "p_x0": px, "v_bz": vb})
+        while True:
+            u_c, u_d = clar.control(obs), fast.control(obs)
+            assert clar.last_info[0].softened == fast.last_info[0].softened
+            soft = clar.last_info[0].softened
+            softened += soft
+            worst[soft] = max(worst[soft], float(np.abs(u_c - u_d).max()))
+            steps += 1
+            obs, _, term, trunc, _ = env.step(np.clip(model.to_normalized(u_c), -1, 1).astype(np.float32))
+            if term or trunc:
+                break
+    assert softened > 20 and steps - softened > 20  # both kinds of step were compared
+    assert worst[False] < 1e-4  # the hard QP: exact
+    assert worst[True] < 1e-3  # softened: the 1e4 slack penalty dominates the objective
