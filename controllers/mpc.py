@@ -81,7 +81,14 @@ class MPCController(Controller):
     solver : {"clarabel", "daqp"}
         QP backend. DAQP (dense active set, warm-started) is the fast option.
     soft_weight : float
-        L1 penalty on slacks of softened rows.
+        L1 penalty on slacks of the softened state rows (eq. 15).
+    terminal_soft_weight : float
+        L1 penalty on slacks of the softened terminal-set rows. Lower than
+        ``soft_weight`` on purpose: outside X_N the terminal set cannot hold, and it
+        is a device of the stability proof while eq. 15 are physical limits, so the
+        softened problem gives up X_f before the tilt and speed bounds. (On the paper
+        grid under the paper preset: 297 of 567 cells caught, all within eq. 15, against
+        189, 63 within eq. 15, with both weights at 1e4.)
     lqr_shortcut : bool
         Return K x without solving where x lies in X_f (valid only with the DARE P).
 
@@ -106,7 +113,7 @@ class MPCController(Controller):
         solver: str = "clarabel",
         soft_weight: float = 1e4,
         lqr_shortcut: bool = True,
-        terminal_soft_weight: float | None = None,
+        terminal_soft_weight: float = 10.0,
     ) -> None:
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
@@ -114,8 +121,9 @@ class MPCController(Controller):
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if solver not in BACKENDS:
             raise ValueError(f"solver must be one of {BACKENDS}, got {solver!r}")
-        if not (isinstance(soft_weight, (int, float)) and math.isfinite(soft_weight) and soft_weight > 0):
-            raise ValueError(f"soft_weight must be a positive finite number, got {soft_weight!r}")
+        for name, w in (("soft_weight", soft_weight), ("terminal_soft_weight", terminal_soft_weight)):
+            if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+                raise ValueError(f"{name} must be a positive finite number, got {w!r}")
         self.model = model
         self.horizon = int(horizon)
         self.solver = solver

@@ -140,7 +140,7 @@ def soften(qp: CondensedQP, weight: float, quadratic: float = 1.0,
     """
     n_rows, nu = qp.G.shape
     c = np.full(n_rows, float(weight))
-    if qp.n_terminal and terminal_weight is not None:
+    if qp.n_terminal and terminal_weight is not None:  # the terminal rows come last
         c[n_rows - qp.n_terminal:] = float(terminal_weight)
     H = np.zeros((nu + n_rows, nu + n_rows))
     H[:nu, :nu] = qp.H

@@ -222,6 +222,8 @@ def test_bad_arguments_raise():
         MPCController(model, Q=np.eye(3))
     with pytest.raises(ValueError, match="P"):
         MPCController(model, P=-np.eye(8))
+    with pytest.raises(ValueError, match="terminal_soft_weight"):
+        MPCController(model, terminal_soft_weight=0.0)
     with pytest.raises(TypeError, match="LinearModel"):
         MPCController("model")
 
@@ -313,7 +315,8 @@ def test_daqp_matches_clarabel_along_paper_closed_loops():
     steps = softened = 0
     worst = {False: 0.0, True: 0.0}
     for k, (pz, px, vb) in enumerate([(-8, -4, -2), (-8, -2, -2), (-6, -4, -2), (-4, -4, -2),
-                                      (2, 6, 4), (-2, 3, 6), (6, -6, 10), (0, 8, 0)]):
+                                      (2, 6, 4), (-2, 3, 6), (6, -6, 10), (0, 8, 0),
+                                      (-1, 1, 3), (0.5, -0.5, 2), (-2, 0.5, 4), (-0.5, 0.3, 3)]):
         obs, _ = env.reset(seed=k, options={"p_z0": pz, "p_x0": px, "v_bz": vb})
         while True:
             u_c, u_d = clar.control(obs), fast.control(obs)
@@ -328,3 +331,23 @@ def test_daqp_matches_clarabel_along_paper_closed_loops():
     assert softened > 20 and steps - softened > 20  # both kinds of step were compared
     assert worst[False] < 1e-4  # the hard QP: exact
     assert worst[True] < 1e-3  # softened: the 1e4 slack penalty dominates the objective
+
+
+def test_softened_terminal_set_yields_before_the_state_constraints():
+    """Outside X_N the softened problem drops X_f, not the tilt/speed limits (eq. 15)."""
+    env = gym.make("BallCatch-v0", constraints="paper")
+    model = env.unwrapped.model
+    obs, _ = env.reset(seed=0, options={"p_z0": -4.0, "p_x0": -4.0, "v_bz": 2.0})
+    results = {}
+    for tw in (10.0, 1e4):
+        mpc = MPCController(model, terminal_soft_weight=tw)
+        obs, _ = env.reset(seed=0, options={"p_z0": -4.0, "p_x0": -4.0, "v_bz": 2.0})
+        softened = 0
+        while True:
+            obs, _, term, trunc, info = env.step(mpc.predict(obs)[0])
+            softened += mpc.last_info[0].softened
+            if term or trunc:
+                break
+        results[tw] = (softened, info["constraint_violations"])
+    assert results[10.0][0] > 0 and results[10.0][1] == 0
+    assert results[1e4][1] > 0  # a terminal slack priced like eq. 15 breaks eq. 15
