@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -143,14 +144,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> list[Path]:
-    """Entry point of ``ballcatch-figures``; prints and returns the written paths.
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``ballcatch-figures``: writes the figures, prints their paths, returns 0.
 
     Raises
     ------
     ValueError
         For a bad ``--only`` value.
     """
+    run(argv)
+    return 0
+
+
+def run(argv: Sequence[str] | None = None) -> list[Path]:
+    """Parse ``argv`` like the CLI, write the selected figures, print and return their paths."""
     args = build_parser().parse_args(argv)
     only = parse_only(args.only)
     if args.verbose:
@@ -162,4 +169,4 @@ def main(argv: Sequence[str] | None = None) -> list[Path]:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -7,7 +7,7 @@ import pytest
 from matplotlib.image import imread
 
 from benchmarks.fig_common import DEFAULT_CASE, make_env, rollout
-from benchmarks.figures import FIGURES, main, parse_only
+from benchmarks.figures import FIGURES, main, parse_only, run
 from controllers import MPCController
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -24,7 +24,7 @@ class _ZeroInput:
 
 
 def test_cli_writes_selected_pngs(tmp_path, capsys):
-    paths = main(["--only", "2,4,7", "--out", str(tmp_path), "--no-progress"])
+    paths = run(["--only", "2,4,7", "--out", str(tmp_path), "--no-progress"])
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["fig2_terminal_set_px_pz.png", "fig4_lyapunov_decrease.png",
                      "fig7_mpc_vs_lqr_outside_xf.png"]
@@ -84,3 +84,8 @@ def test_bad_only_raises_value_error(bad, tmp_path):
 def test_parse_only_order_and_defaults():
     assert parse_only("7, 2,7") == [7, 2]
     assert parse_only(None) == sorted(FIGURES) == list(range(2, 13))
+
+
+def test_console_entry_returns_exit_status_zero(tmp_path):
+    assert main(["--only", "4", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert (tmp_path / "fig4_lyapunov_decrease.png").is_file()
