@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from .episodes import COLUMNS, Chunk, format_value, parse_row, run_chunk
 
-__all__ = ["EXECUTORS", "ChunkFailures", "LocalPool", "ResultStore", "run_chunks"]
+__all__ = ["EXECUTORS", "ChunkFailures", "LocalPool", "ResultStore", "check_executor", "run_chunks"]
 
 logger = logging.getLogger(__name__)
 
@@ -242,6 +242,17 @@ def _ray(chunks: list[Chunk], address: str | None) -> Iterator[tuple[Chunk, Rows
             ray.shutdown()
 
 
+def check_executor(executor: str, workers: int | None) -> int:
+    """Validate ``executor`` and ``workers``; returns the worker count (default: all cores)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    return workers
+
+
 def run_chunks(
     chunks: Iterable[Chunk],
     store: ResultStore,
@@ -284,12 +295,7 @@ def run_chunks(
         After all other chunks finished, if some chunks raised.
     """
     chunks = list(chunks)
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    workers = check_executor(executor, workers)
     if not chunks:
         return 0
     if executor == "ray":

@@ -42,7 +42,7 @@ import numpy as np
 from ballcatch_env import DYNAMICS, BallCatchConfig
 
 from .episodes import COLUMNS, Chunk
-from .executors import EXECUTORS, ChunkFailures, LocalPool, ResultStore, run_chunks
+from .executors import EXECUTORS, ChunkFailures, LocalPool, ResultStore, check_executor, run_chunks
 from .grid import Grid, parse_grid
 from .plots import plot_difference_maps, plot_success_maps, rate_maps
 from .policies import check_available, controller_label, fingerprint, validate_spec
@@ -355,12 +355,7 @@ def run_benchmark(
         chunk_cells = _default_chunk_cells(episodes_per_cell)
     if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
         raise ValueError(f"chunk_cells must be a positive integer, got {chunk_cells!r}")
-    if executor not in EXECUTORS:
-        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    workers = check_executor(executor, workers)
     env_json = json.dumps(env_kwargs, sort_keys=True)
     # Start the worker processes now: they import and build the first controller (they
     # take chunks from the front of the list) while this process checks and plans.
