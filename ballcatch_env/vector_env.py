@@ -10,6 +10,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from . import fast_step
 from .config import BallCatchConfig
 from .dynamics import linear_step, nonlinear_step, segment_approach
 from .env import (
@@ -44,6 +45,9 @@ class BallCatchVectorEnv(VectorEnv):
         episode also truncates at the config's ``episode_duration``.
     render_mode : None
         Rendering is offered by the single env only.
+    use_numba : bool, optional
+        Step the linear plant with the fused numba kernel of :mod:`.fast_step` (same
+        results to the bit). Default: where numba is installed (the ``fast`` extra).
     **config
         Fields of :class:`BallCatchConfig`.
 
@@ -55,12 +59,15 @@ class BallCatchVectorEnv(VectorEnv):
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
-                 render_mode: str | None = None, **config: Any) -> None:
+                 render_mode: str | None = None, use_numba: bool | None = None,
+                 **config: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError("BallCatchVectorEnv does not render; use BallCatchEnv for frames")
         self.num_envs = int(num_envs)
+        if use_numba is None:
+            use_numba = fast_step.AVAILABLE
         self.config = BallCatchConfig(**config)
         self.model = linear_model(self.config)
         self.render_mode = None
@@ -85,6 +92,17 @@ class BallCatchVectorEnv(VectorEnv):
                                + [c.angle_limit] * 2)[:, None]
         self._cons_rows = np.array([3, 4, 6, 7])  # eq. 15: vx, vy, theta, phi
         self._cons_lim = np.array([c.v_max, c.v_max, c.tilt_max, c.tilt_max])[:, None] + VIOLATION_TOL
+        if use_numba and not fast_step.AVAILABLE:
+            raise ValueError("use_numba=True needs numba: pip install 'ballcatch[fast]'")
+        self._kernel = self._reset_kernel = None
+        if use_numba and c.dynamics == "linear":
+            self._kernel, self._reset_kernel = fast_step.kernels()
+        self._off_flat = self.model.action_offset.copy()
+        self._scale_flat = self.model.action_scale.copy()
+        self._kernel_params = np.array([
+            c.dt, c.gravity, c.catch_radius, c.v_max + VIOLATION_TOL, c.tilt_max + VIOLATION_TOL,
+            c.position_limit, c.velocity_limit, c.angle_limit, c.velocity_cost, c.catch_bonus,
+            c.failure_penalty])
         self._u_scale = self.model.action_scale[:, None]
         self._u_off = self.model.action_offset[:, None]
         self._rngs: list[np.random.Generator] | None = None
@@ -169,11 +187,9 @@ class BallCatchVectorEnv(VectorEnv):
             obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
         return obs.astype(np.float32)
 
-    # ------------------------------------------------------------------- step
-    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                          dict[str, Any]]:
-        if not self._reset_called:
-            raise RuntimeError("call reset() before step()")
+    # ---------------------------------------------------------------- physics
+    def _physics_numpy(self, actions: Any) -> tuple:
+        """Plant step, catch test, eq. 15 and failure checks, reward, in numpy."""
         n, c = self.num_envs, self.config
         u = np.clip(parse_action(actions, (n, 3)).T, -1.0, 1.0)
         u *= self._u_scale
@@ -183,27 +199,70 @@ class BallCatchVectorEnv(VectorEnv):
             x_new = linear_step(x, u, c.dt, c.gravity)
             dist, hit, s_hit = segment_approach(x[0:3], x_new[0:3], c.catch_radius)
             t_hit = s_hit * c.dt
-            speed = None
+            vx, vy, vz = x[3:6]
+            speed = np.sqrt(vx * vx + vy * vy + vz * vz) if hit.any() else np.zeros(n)
         else:
             x_new, dist, hit, t_hit, speed = nonlinear_step(x, u, c.dt, c.plant_substeps,
                                                             c.catch_radius)
-        t_prev = self._steps * c.dt
-        self._x = x_new
-        self._steps += 1
         ax = np.abs(x_new)
         violation = (ax[self._cons_rows] > self._cons_lim).any(axis=0)
-        self._violations += violation
         out = (ax > self._bound).any(axis=0)
-        failed = out & ~hit
         sq = np.square(x_new[0:6])
         reward = np.sqrt(sq[0] + sq[1] + sq[2])
         reward += c.velocity_cost * np.sqrt(sq[3] + sq[4] + sq[5])
         reward *= -c.dt
-        any_hit = hit.any()
-        if any_hit:
+        if hit.any():
             reward[hit] += c.catch_bonus
+        failed = out & ~hit
         if failed.any():
             reward[failed] -= c.failure_penalty
+        return x_new, dist, hit, t_hit, speed, violation, out, reward
+
+    def _physics_kernel(self, actions: Any) -> tuple:
+        """The same as :meth:`_physics_numpy` for the linear plant, in one numba loop."""
+        n = self.num_envs
+        a = actions if isinstance(actions, np.ndarray) and actions.dtype in (np.float32, np.float64) \
+            else parse_action(actions, (n, 3))
+        if a.shape != (n, 3):
+            raise ValueError(f"action must have shape {(n, 3)}, got {a.shape}")
+        x_new = np.empty((8, n))
+        self._obs_out = obs = np.empty((n, 8), dtype=np.float32)
+        dist, t_hit, speed, reward = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        hit, violation, out = np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
+        if not self._kernel(self._x, a, self._off_flat, self._scale_flat, self._kernel_params, x_new,
+                            obs, dist, hit, t_hit, speed, violation, out, reward):
+            raise ValueError("action must be finite")
+        return x_new, dist, hit, t_hit, speed, violation, out, reward
+
+    def _reset_with_kernel(self, done: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
+                           truncated: np.ndarray, info: dict[str, Any]) -> None:
+        """:meth:`_draw` + :meth:`_start` + :meth:`_ic_info` for the kernel path, in one loop."""
+        pos = self._ic_pos
+        for i in np.flatnonzero(done & (pos == IC_BLOCK)).tolist():
+            self._ic_blocks[i] = self._rngs[i].random((IC_BLOCK, 4))
+            pos[i] = 0
+        ic = np.zeros((4, self.num_envs))
+        self._reset_kernel(done, self._ic_blocks, pos, self._ranges, self._x, self._obs_out,
+                               self._steps, self._violations, reward, terminated, truncated, ic)
+        for j, key in enumerate(OPTION_KEYS):
+            info[key], info["_" + key] = ic[j], done.copy()
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        if not self._reset_called:
+            raise RuntimeError("call reset() before step()")
+        n, c = self.num_envs, self.config
+        t_prev = self._steps * c.dt
+        if self._kernel is not None:
+            x_new, dist, hit, t_hit, speed, violation, out, reward = self._physics_kernel(actions)
+        else:
+            x_new, dist, hit, t_hit, speed, violation, out, reward = self._physics_numpy(actions)
+        self._x = x_new
+        self._steps += 1
+        self._violations += violation
+        failed = out & ~hit
+        any_hit = hit.any()
         terminated = hit | failed
         truncated = self._steps >= self.max_episode_steps
         done = self._prev_done
@@ -215,20 +274,19 @@ class BallCatchVectorEnv(VectorEnv):
                          ("constraint_violations", self._violations.copy()),
                          ("out_of_bounds", out)):
             if any_done:
-                val = np.where(live, val, np.zeros_like(val))
+                val[done] = 0  # fresh arrays, zeroed in place where the sub-env resets
             info[key], info["_" + key] = val, live.copy()
         caught = hit & live
         if any_hit:
-            if speed is None:
-                vx, vy, vz = x[3:6]
-                speed = np.sqrt(vx * vx + vy * vy + vz * vz)
             info["catch_speed"] = np.where(caught, speed, 0.0)
             info["catch_time"] = np.where(caught, t_prev + t_hit, 0.0)
         else:
             info["catch_speed"], info["catch_time"] = np.zeros(n), np.zeros(n)
         info["_catch_speed"], info["_catch_time"] = caught, caught.copy()
 
-        if any_done:
+        if any_done and self._kernel is not None:
+            self._reset_with_kernel(done, reward, terminated, truncated, info)
+        elif any_done:
             idx = np.flatnonzero(done)
             ic = self._draw(idx)
             self._start(done, ic)
@@ -237,4 +295,8 @@ class BallCatchVectorEnv(VectorEnv):
             truncated[done] = False
             info.update(self._ic_info(ic, done))
         self._prev_done = terminated | truncated
-        return self._observe(np.arange(n)), reward, terminated, truncated, info
+        if self._kernel is not None and c.obs_noise_std == 0.0:
+            obs = self._obs_out  # written by the kernels
+        else:
+            obs = self._observe(np.arange(n))
+        return obs, reward, terminated, truncated, info

@@ -3,8 +3,8 @@
     python -m benchmarks.env_speed [--steps 20000] [--num-envs 4096]
 
 Prints the single env's time per step as a ratio to ``CartPole-v1`` (goal <= 1.0) and
-the vector env's env-steps/s at ``--num-envs`` as a ratio to gymnasium's own
-vectorized CartPole (goal >= 1.0). Both are created through ``gym.make``/``make_vec``,
+the vector env's env-steps/s at ``--num-envs`` (with the numba kernel where installed, and
+with numpy) as a ratio to gymnasium's own vectorized CartPole (goal >= 1.0). Both are created through ``gym.make``/``make_vec``,
 so the same wrappers are in the loop.
 """
 
@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import ballcatch_env  # noqa: F401
+from ballcatch_env import fast_step
 
 
 def single_step_seconds(env_id: str, steps: int, actions: list, repeats: int = 3, **kw) -> float:
@@ -35,6 +36,8 @@ def single_step_seconds(env_id: str, steps: int, actions: list, repeats: int = 3
 
 def vector_steps_per_second(env_id: str, num_envs: int, steps: int, repeats: int = 3, **kw) -> float:
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kw)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())  # compile (or load) the numba kernels before timing
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(16)]
     best = 0.0
@@ -67,10 +70,13 @@ def main(argv: list[str] | None = None) -> None:
     v_cart = vector_steps_per_second("CartPole-v1", args.num_envs, args.vector_steps)
     print(f"vector env, env-steps/s at {args.num_envs} envs (best of 3)")
     print(f"  CartPole-v1 vector (reference) {v_cart:12.3e}")
-    for dyn in ("linear", "nonlinear"):
-        v = vector_steps_per_second("BallCatch-v0", args.num_envs, args.vector_steps, dynamics=dyn)
-        print(f"  BallCatch-v0 {dyn:<9}          {v:12.3e}   ratio to CartPole {v / v_cart:5.2f}"
-              + ("   (goal >= 1.0)" if dyn == "linear" else ""))
+    variants = [("linear", fast_step.AVAILABLE), ("linear", False), ("nonlinear", False)]
+    for dyn, numba in variants:
+        v = vector_steps_per_second("BallCatch-v0", args.num_envs, args.vector_steps, dynamics=dyn,
+                                    use_numba=numba)
+        name = f"{dyn}, {'numba' if numba else 'numpy'}"
+        print(f"  BallCatch-v0 {name:<16}   {v:12.3e}   ratio to CartPole {v / v_cart:5.2f}"
+              + ("   (goal >= 1.0)" if dyn == "linear" and numba == fast_step.AVAILABLE else ""))
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ballcatch_env  # noqa: F401  (registers the env)
-from ballcatch_env import BallCatchVectorEnv
+from ballcatch_env import BallCatchVectorEnv, fast_step
 
 
 def _compare_infos(ref, got, keys):
@@ -23,10 +23,15 @@ def _compare_infos(ref, got, keys):
 @pytest.mark.parametrize("kwargs", [{}, {"dynamics": "nonlinear"}, {"obs_noise_std": 0.05},
                                     {"constraints": "paper", "p_x0_range": (-0.3, 0.3),
                                      "p_z0_range": (-0.3, 0.3), "v_bz_range": (-1.0, 1.0)}])
-def test_vector_equals_single_envs(kwargs):
+@pytest.mark.parametrize("use_numba", [False, True] if fast_step.AVAILABLE else [False])
+def test_vector_equals_single_envs(kwargs, use_numba):
     n = 6
     ref = gym.make_vec("BallCatch-v0", num_envs=n, vectorization_mode="sync", **kwargs)
-    vec = gym.make_vec("BallCatch-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    if use_numba:
+        vec = BallCatchVectorEnv(num_envs=n, max_episode_steps=30, use_numba=True, **kwargs)
+    else:
+        vec = gym.make_vec("BallCatch-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                           vector_kwargs={}, use_numba=False, **kwargs)
     assert isinstance(vec, BallCatchVectorEnv)
     # Start every sub-env next to the ball so the first step catches; autoresets then
     # draw random initial conditions.
@@ -81,8 +86,9 @@ def test_batched_reset_options_pin_each_env():
     (lambda v: v.reset(options={"bogus": 1.0}), ValueError),
     (lambda v: v.reset(options={"p_x0": [1.0, 2.0]}), ValueError),
 ])
-def test_vector_bad_input(call, exc):
-    vec = BallCatchVectorEnv(num_envs=3)
+@pytest.mark.parametrize("use_numba", [False, True] if fast_step.AVAILABLE else [False])
+def test_vector_bad_input(call, exc, use_numba):
+    vec = BallCatchVectorEnv(num_envs=3, use_numba=use_numba)
     vec.reset(seed=0)
     with pytest.raises(exc):
         call(vec)
