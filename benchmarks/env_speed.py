@@ -4,8 +4,8 @@
 
 Prints the single env's time per step as a ratio to ``CartPole-v1`` (goal <= 1.0) and
 the vector env's env-steps/s at ``--num-envs`` (with the numba kernel where installed, and
-with numpy) as a ratio to gymnasium's own vectorized CartPole (goal >= 1.0). Both are created through ``gym.make``/``make_vec``,
-so the same wrappers are in the loop.
+with numpy) as a ratio to gymnasium's own vectorized CartPole (goal >= 1.0). Both are
+created through ``gym.make``/``make_vec``, so the same wrappers are in the loop.
 """
 
 from __future__ import annotations
