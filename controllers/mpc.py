@@ -14,7 +14,9 @@ from ballcatch_env import LinearModel
 from .base import Controller
 from .lqr import check_weights, dlqr
 from .mpc_qp import build_condensed_qp, soften
+from .polytope import Polytope
 from .qp_solvers import BACKENDS, make_backend
+from .sets import TerminalSet, terminal_set
 
 __all__ = ["MPCController", "SolveInfo"]
 
@@ -148,15 +150,11 @@ class MPCController(Controller):
             if qp.G.shape[0] else None
         self.last_info: list[SolveInfo] = []
 
-    def _lqr_set(self):
-        from .sets import terminal_set
-
+    def _lqr_set(self) -> TerminalSet:
         return terminal_set(self.model, self.K)
 
     @staticmethod
-    def _choose_terminal(terminal: Any, xf: Any) -> Any:
-        from .polytope import Polytope
-
+    def _choose_terminal(terminal: Any, xf: TerminalSet | None) -> Polytope | None:
         if isinstance(terminal, Polytope):
             if terminal.H.shape[1] != 8:
                 raise ValueError(f"terminal polytope must live in R^8, got dimension {terminal.H.shape[1]}")
