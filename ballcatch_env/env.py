@@ -309,7 +309,11 @@ class BallCatchEnv(gym.Env):
 
 def _linear_step_scalar(x: list[float], f: float, wt: float, wp: float,
                         c: BallCatchConfig) -> tuple[list[float], float, bool, float, float]:
-    """Scalar twin of ``dynamics.linear_step`` + ``segment_approach`` (same operations)."""
+    """Scalar twin of ``dynamics.linear_step`` + ``segment_approach`` (same operations).
+
+    ``fast_step._kernel`` repeats these lines for numba; the three are kept operation for
+    operation alike, which the vector/single parity tests check to the bit.
+    """
     dt = c.dt
     dg = dt * c.gravity
     px, py, pz, vx, vy, vz, th, ph = x

@@ -79,9 +79,6 @@ class CondensedQP:
         """Right-hand side of G z <= b for x0 (8,)."""
         return self.b0 + self.E @ x0
 
-    def first_input(self, z: np.ndarray) -> np.ndarray:
-        return z[: self.n_inputs]
-
 
 def build_condensed_qp(
     model: LinearModel,
