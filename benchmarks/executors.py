@@ -15,6 +15,8 @@ or ``executor="ray"`` (Ray tasks on the cluster at ``ray_address``).
 from __future__ import annotations
 
 import csv
+import dataclasses
+import gc
 import hashlib
 import io
 import logging
@@ -24,7 +26,7 @@ import re
 import sys
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +110,20 @@ class ResultStore:
         return path
 
 
+def _warm_up(warm: list[tuple[str, str, str]], plots: bool) -> None:
+    from .episodes import warm_up
+
+    if plots:
+        from .plots import warm_up as warm_up_plots
+
+        warm_up_plots()
+    warm_up(warm)
+    # What the imports and controllers made lives as long as the process: keep it out of
+    # the collector's passes, during the chunks and at the process's exit (which the
+    # main process waits for; with matplotlib and scipy loaded it took ~0.3 s).
+    gc.freeze()
+
+
 def _run_chunk_task(chunk: Chunk, sys_path: list[str] | None = None) -> Rows:
     """Worker entry point; ``sys_path`` entries are added so plug-in modules import on Ray."""
     for p in sys_path or []:
@@ -125,6 +141,32 @@ def _run_inline(chunk: Chunk) -> tuple[Chunk, Rows | None, str | None]:
         return chunk, None, traceback.format_exc()
 
 
+#: The smallest piece :func:`take_piece` cuts from a chunk, in episodes.
+MIN_PIECE_EPISODES = 8
+
+
+def take_piece(queue: deque[Chunk], workers: int, back: bool = False) -> Chunk:
+    """Take the next unit of work from one end of ``queue``: a chunk, or its first cells.
+
+    Guided self-scheduling: a chunk is cut down to about ``1 / (2 * workers)`` of the
+    cells still queued (never below :data:`MIN_PIECE_EPISODES` episodes) and the rest
+    is put back at the same end. Early on that is more than a chunk, so whole chunks go
+    out; towards the end the pieces shrink, and the workers finish together. Each cell
+    keeps its own seeds and key, so results and resuming do not depend on the cut.
+    """
+    chunk = queue.pop() if back else queue.popleft()
+    n = len(chunk.cells)
+    per_cell = max(1, chunk.n_episodes // max(n, 1))
+    smallest = -(-MIN_PIECE_EPISODES // per_cell)
+    queued = n + sum(len(c.cells) for c in queue)
+    k = max(smallest, -(-queued // (2 * workers)))
+    if n < k + smallest:  # too small to leave a worthwhile rest
+        return chunk
+    rest = dataclasses.replace(chunk, cells=chunk.cells[k:], seeds=chunk.seeds[k:], keys=chunk.keys[k:])
+    (queue.append if back else queue.appendleft)(rest)
+    return dataclasses.replace(chunk, cells=chunk.cells[:k], seeds=chunk.seeds[:k], keys=chunk.keys[:k])
+
+
 class LocalPool:
     """The spawned half of the local executor, started early so that it warms up meanwhile.
 
@@ -140,18 +182,27 @@ class LocalPool:
         Total local workers including this process (>= 2).
     warm : list of (spec, dynamics, env_kwargs JSON)
         Controllers to build ahead.
+    plots : bool
+        Also import matplotlib ahead (:func:`benchmarks.plots.warm_up`): the heatmaps
+        are drawn in these processes (:meth:`submit`) while this one writes the tables.
     """
 
-    def __init__(self, workers: int, warm: list[tuple[str, str, str]]) -> None:
+    def __init__(self, workers: int, warm: list[tuple[str, str, str]], plots: bool = False) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 2:
             raise ValueError(f"a LocalPool needs workers >= 2, got {workers!r}")
         self.workers = workers
         self.executor = ProcessPoolExecutor(max_workers=workers - 1,
                                             mp_context=multiprocessing.get_context("spawn"))
-        from .episodes import warm_up
-
         for _ in range(workers - 1):
-            self.executor.submit(warm_up, warm)
+            self.executor.submit(_warm_up, warm, plots)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` in one of the processes (``fn`` and ``args`` must pickle)."""
+        return self.executor.submit(fn, *args)
+
+    def release(self) -> None:
+        """Let the processes stop in the background once their current task is done."""
+        self.executor.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
         """Cancel queued work and stop the processes (after their current task)."""
@@ -174,7 +225,9 @@ def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None,
     the thread from the back: chunks come grouped by controller, so each side builds
     few controllers (the spawned ones need not import torch for a PPO at the end of
     the list, say). Each is handed one chunk at a time, so the last chunks spread
-    evenly. A given ``pool`` is used (and left open); otherwise one is started here.
+    evenly; near the end they are cut into smaller pieces (:func:`take_piece`), so that
+    no worker is left with a long last chunk while the others idle. A given ``pool`` is
+    used (and left open); otherwise one is started here.
     """
     queue = deque(chunks)
     own = pool is None and workers > 1
@@ -189,11 +242,12 @@ def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None,
         while queue or pending:
             in_procs = sum(p for _, p in pending.values())
             while queue and procs is not None and in_procs < workers - 1:
-                chunk = queue.popleft()
+                chunk = take_piece(queue, workers, back=False)
                 pending[procs.submit(_run_chunk_task, chunk)] = (chunk, True)
                 in_procs += 1
             if queue and in_procs == len(pending):
-                chunk = queue.pop() if procs is not None else queue.popleft()  # see the docstring
+                # see the docstring; a lone worker takes the chunks whole, in order
+                chunk = take_piece(queue, workers, back=True) if procs is not None else queue.popleft()
                 pending[thread.submit(_run_inline, chunk)] = (chunk, False)
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .grid import Grid
 
-__all__ = ["rate_maps", "plot_success_maps", "plot_difference_maps"]
+__all__ = ["rate_maps", "plot_success_maps", "plot_difference_maps", "warm_up"]
 
 logger = logging.getLogger(__name__)
 
@@ -50,6 +50,17 @@ def rate_maps(rows: Iterable[dict[str, Any]], grid: Grid) -> dict[tuple[str, str
         return {k: np.where(counts[k] > 0, sums[k] / counts[k], np.nan) for k in sums}
 
 
+def warm_up() -> None:
+    """Import matplotlib and load its fonts ahead of the first heatmap (about 0.3 s)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1))
+    FigureCanvasAgg(fig)
+    fig.text(0.5, 0.5, "p_x0 [m] 0%", fontsize=9)
+    fig.canvas.draw()
+
+
 def _extent(grid: Grid) -> list[float]:
     out = []
     for axis in (grid.p_x0, grid.p_z0):
@@ -59,31 +70,42 @@ def _extent(grid: Grid) -> list[float]:
     return out
 
 
+def _ticks(lo: float, hi: float) -> list[float]:
+    from matplotlib.ticker import MaxNLocator
+
+    return [round(float(t), 12) for t in MaxNLocator(5, steps=[1, 2, 5, 10]).tick_values(lo, hi)
+            if lo <= t <= hi]
+
+
 def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, title: str,
             cmap: str, vmin: float, vmax: float, cbar_label: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    # pyplot-free (no global figure state, cheaper to import); fixed margins in inches
+    # and tick marks on the outer panels only: constrained layout, shared axes and
+    # ticks on every panel would double the drawing time.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     n_rows, n_cols = grid.v_bz.num, len(maps)
-    # Fixed margins in inches (constrained layout would double the drawing time).
-    pw, ph, left, right, top, bottom = 2.6, 2.1, 0.75, 1.15, 0.65, 0.55
-    width = left + right + pw * n_cols + 0.25 * (n_cols - 1)
-    height = top + bottom + ph * n_rows + 0.45 * (n_rows - 1)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(width, height), squeeze=False, sharex=True,
-                             sharey=True, gridspec_kw={
-                                 "left": left / width, "right": 1 - right / width, "top": 1 - top / height,
-                                 "bottom": bottom / height, "wspace": 0.25 / pw, "hspace": 0.45 / ph})
+    pw, ph, left, right, top, bottom, wgap, hgap = 2.6, 2.1, 0.75, 1.15, 0.65, 0.55, 0.25, 0.45
+    width = left + right + pw * n_cols + wgap * (n_cols - 1)
+    height = top + bottom + ph * n_rows + hgap * (n_rows - 1)
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    extent = _extent(grid)
+    xticks, zticks = _ticks(extent[0], extent[1]), _ticks(extent[2], extent[3])
     image = None
     for j, (name, m) in enumerate(maps):
         for i, v_bz in enumerate(grid.v_bz.values):
-            ax = axes[i, j]
-            image = ax.imshow(m[i], origin="lower", extent=_extent(grid), aspect="auto",
+            ax = fig.add_axes(((left + j * (pw + wgap)) / width,
+                               (bottom + (n_rows - 1 - i) * (ph + hgap)) / height, pw / width, ph / height))
+            image = ax.imshow(m[i], origin="lower", extent=extent, aspect="auto",
                               cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
             mean = np.nanmean(m[i]) if np.isfinite(m[i]).any() else float("nan")
-            ax.set_title(f"{name}, v_bz = {v_bz:g} m/s ({mean:+.0%})" if vmin < 0
-                         else f"{name}, v_bz = {v_bz:g} m/s ({mean:.0%})", fontsize=9)
+            label = f"{mean:+.0%}" if vmin < 0 else f"{mean:.0%}"
+            ax.text(0.5, 1.03, f"{name}, v_bz = {v_bz:g} m/s ({label})", transform=ax.transAxes,
+                    ha="center", va="bottom", fontsize=9)
+            ax.set_xticks(xticks if i == n_rows - 1 else [])
+            ax.set_yticks(zticks if j == 0 else [])
             if i == n_rows - 1:
                 ax.set_xlabel("p_x0 [m]")
             if j == 0:
@@ -95,7 +117,6 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
     fig.suptitle(title, y=1 - 0.12 / height, va="top", fontsize=11)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     logger.info("wrote %s", path)
     return path
 

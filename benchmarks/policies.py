@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import importlib.util
 import inspect
 import logging
 import os
@@ -34,6 +35,9 @@ __all__ = ["BUILTIN", "build_controller", "check_available", "controller_label",
 logger = logging.getLogger(__name__)
 
 BUILTIN = ("mpc", "lqr", "ppo")
+#: Modules each builtin controller imports (checked up front without importing them).
+_BUILTIN_NEEDS = {"mpc": ("controllers", "scipy", "clarabel"), "lqr": ("controllers", "scipy"),
+                  "ppo": ("controllers", "stable_baselines3", "torch")}
 _PLUGIN_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 
 
@@ -69,24 +73,23 @@ def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
     Raises
     ------
     ImportError
-        If a builtin controller's class or a plug-in's module/attribute is missing, or a
-        shipped PPO agent cannot be loaded.
+        If a module a builtin controller needs is not installed, a shipped PPO agent's
+        file is missing, or a plug-in's module/attribute is missing.
     TypeError
         If a plug-in names neither an object with ``predict`` nor a callable.
     FileNotFoundError
         If a policy zip does not exist.
     """
     validate_spec(spec)
-    if spec == "mpc":
-        _import_attr("controllers", "MPCController", "the mpc controller")
-    elif spec == "ppo":
-        _import_attr("controllers", "PPOPolicy", "the ppo controller")
-        # Check the shipped files without loading them: that would import torch here,
-        # in the main process, for nothing (the workers load the agents).
-        from controllers.ppo import AGENTS_DIR
-
+    # The builtins are checked without importing them: that would import scipy and
+    # clarabel (or torch) here, in the main process, for nothing: the workers build them.
+    if spec in _BUILTIN_NEEDS:
+        for module in _BUILTIN_NEEDS[spec]:
+            _find_module(module, f"the {spec} controller")
+    if spec == "ppo":
+        agents = _agents_dir()
         for d in dynamics:
-            path = AGENTS_DIR / f"{_ppo_agent(d)}.zip"
+            path = agents / f"{_ppo_agent(d)}.zip"
             if not path.is_file():
                 raise ImportError(f"the ppo controller needs the shipped agent {_ppo_agent(d)!r}, which is "
                                   f"missing ({path}); choose other controllers, e.g. --controllers mpc,lqr")
@@ -101,6 +104,35 @@ def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
 
 def _ppo_agent(dynamics: str) -> str:
     return "default" if dynamics == "linear" else "nonlinear"
+
+
+def _find_module(module: str, what: str) -> None:
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise ImportError(f"{what} needs the module {module!r}, which is not installed; "
+                          "choose other controllers, e.g. --controllers lqr")
+
+
+def _package_dir(name: str) -> Path:
+    """Directory of package ``name``, found without importing it (a plain path if missing)."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__file__", None):
+        return Path(module.__file__).parent
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    return Path(locations[0]) if locations else Path(name)
+
+
+def _agents_dir() -> Path:
+    """``controllers.ppo.AGENTS_DIR``, without importing ``controllers`` if it is not loaded yet."""
+    ppo = sys.modules.get("controllers.ppo")
+    return Path(ppo.AGENTS_DIR) if ppo is not None else _package_dir("controllers") / "agents"
 
 
 def _import_attr(module: str, attr: str, what: str) -> Any:
@@ -229,11 +261,8 @@ def fingerprint(spec: str) -> str:
     its bytes and those of the ``<stem>_vecnormalize.pkl`` beside it.
     """
     h = hashlib.sha256()
-    import ballcatch_env
-    import controllers
-
-    for pkg in (ballcatch_env, controllers):
-        root = Path(pkg.__file__).parent
+    for pkg in ("ballcatch_env", "controllers"):
+        root = _package_dir(pkg)
         _hash_files(h, [p for p in root.rglob("*") if p.suffix in (".py", ".zip", ".pkl", ".json")
                         and "__pycache__" not in p.parts])
     if _is_zip(spec):

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import ast
 import csv
+import gc
 import hashlib
 import json
 import logging
@@ -32,7 +33,10 @@ import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
+from functools import partial
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -360,7 +364,7 @@ def run_benchmark(
     # Start the worker processes now: they import and build the first controller (they
     # take chunks from the front of the list) while this process checks and plans.
     n_chunks_max = -(-grid.n_cells // chunk_cells) * len(controllers) * len(dynamics)
-    pool = (LocalPool(workers, [(controllers[0], dynamics[0], env_json)])
+    pool = (LocalPool(workers, [(controllers[0], dynamics[0], env_json)], plots=plots)
             if executor == "local" and workers > 1 and n_chunks_max > 1 else None)
     try:
         return _run(out, grid, controllers, dynamics, E=episodes_per_cell, seed=seed, env_kwargs=env_kwargs,
@@ -418,9 +422,13 @@ def _run(out: str | Path, grid: Grid, controllers: list[str], dynamics: list[str
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = {"episodes": out / "episodes.csv", "summary": out / "summary.json", "table": out / "summary.txt"}
-    _write_csv(files["episodes"], rows)
+    files: dict[str, Path] = {"episodes": out / "episodes.csv", "summary": out / "summary.json",
+                              "table": out / "summary.txt"}
     labels = [controller_label(s) for s in controllers]
+    # The heatmaps are drawn in the (warm, otherwise idle) worker processes, if any,
+    # while this process writes the tables.
+    figures = _start_figures(rows, grid, labels, dynamics, out, pool) if plots else []
+    _write_csv(files["episodes"], rows)
     results = summarize(rows, grid, labels, dynamics)
     _write_text(files["table"], format_table(results) + "\n")
     summary = {
@@ -441,17 +449,43 @@ def _run(out: str | Path, grid: Grid, controllers: list[str], dynamics: list[str
                 "wall_time_s": round(time.perf_counter() - t_start, 3)},
         "versions": _versions(),
     }
-    if plots:
-        maps = rate_maps(rows, grid)
-        for d in dynamics:
-            files[f"map_{d}"] = plot_success_maps(maps, grid, labels, d, out / f"success_map_{d}.png")
-            diff = plot_difference_maps(maps, grid, labels, d, out / f"success_diff_{d}.png")
-            if diff is not None:
-                files[f"diff_{d}"] = diff
+    files.update(_finish_figures(figures))
+    if pool is not None:
+        pool.release()  # the processes wind down while the summary is written
     summary["run"]["wall_time_s"] = round(time.perf_counter() - t_start, 3)
     _write_text(files["summary"], json.dumps(summary, indent=2, default=_json_default) + "\n")
     logger.info("success map written to %s in %.1f s", out, time.perf_counter() - t_start)
     return BenchmarkResult(rows, summary, files, n_run, reused)
+
+
+def _start_figures(rows: list[dict[str, Any]], grid: Grid, labels: list[str], dynamics: list[str], out: Path,
+                   pool: LocalPool | None) -> list[tuple[str, Callable[[], Path | None], Future | None]]:
+    """The heatmaps per plant, as (name, draw here, future of the pool drawing it or None)."""
+    maps = rate_maps(rows, grid)
+    jobs = []
+    for d in dynamics:
+        for name, fn, path in ((f"map_{d}", plot_success_maps, out / f"success_map_{d}.png"),
+                               (f"diff_{d}", plot_difference_maps, out / f"success_diff_{d}.png")):
+            future = None
+            if pool is not None:
+                try:
+                    future = pool.submit(fn, maps, grid, labels, d, path)
+                except (BrokenProcessPool, RuntimeError):  # a crashed or closed pool: draw here
+                    future = None
+            jobs.append((name, partial(fn, maps, grid, labels, d, path), future))
+    return jobs
+
+
+def _finish_figures(jobs: list[tuple[str, Callable[[], Path | None], Future | None]]) -> dict[str, Path]:
+    files = {}
+    for name, draw, future in jobs:
+        try:
+            path = draw() if future is None else future.result()
+        except BrokenProcessPool:
+            path = draw()
+        if path is not None:
+            files[name] = path
+    return files
 
 
 def _json_default(obj: Any) -> Any:
@@ -567,5 +601,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def cli() -> int:
+    """Console entry point of ``ballcatch-benchmark``: :func:`main`, then a quick exit.
+
+    Everything still alive is moved out of the garbage collector's reach, so the
+    interpreter's shutdown does not walk the objects torch, matplotlib and the
+    controllers left behind (about 0.5 s after a PPO run). Kept out of :func:`main`,
+    which tests and scripts call in a process that goes on.
+    """
+    status = main()
+    gc.freeze()
+    return status
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(cli())

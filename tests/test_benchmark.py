@@ -299,6 +299,29 @@ def test_policies_run_with_one_torch_thread(tmp_path):
     assert bench_policies.TORCH_THREADS and set(bench_policies.TORCH_THREADS) == {1}
 
 
+def test_builtin_availability_check_imports_no_controller():
+    import subprocess
+    import sys
+
+    code = ("import sys; from benchmarks.policies import check_available, fingerprint\n"
+            "for spec in ('mpc', 'lqr', 'ppo'):\n"
+            "    check_available(spec, ('linear', 'nonlinear')); fingerprint(spec)\n"
+            "print(sorted(m for m in ('controllers', 'scipy', 'torch', 'clarabel') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_builtin_availability_names_a_missing_module(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "clarabel" else real(name, *a))
+    with pytest.raises(ImportError, match="mpc controller needs the module 'clarabel'"):
+        check_available("mpc")
+    check_available("lqr")  # does not need clarabel
+
+
 def test_ppo_builtin_availability_is_checked_up_front(tmp_path):
     try:
         check_available("ppo", ("linear",))
@@ -452,6 +475,80 @@ def test_process_pool_matches_inline(tmp_path):
     assert pooled.chunks_run == inline.chunks_run == 12
     assert untimed(pooled.rows) == untimed(inline.rows)
     assert run(tmp_path / "two", workers=2, **kw).chunks_run == 0  # resumes with a pool, too
+
+
+def _chunk(n_cells: int, episodes: int = 1):
+    from benchmarks.episodes import Chunk
+
+    return Chunk("lqr", "linear", "{}", tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
+                 tuple(tuple(range(i * episodes, (i + 1) * episodes)) for i in range(n_cells)),
+                 tuple(f"k{i}" for i in range(n_cells)))
+
+
+def test_take_piece_cuts_the_tail_finer_and_loses_no_cell():
+    from collections import deque
+
+    from benchmarks.executors import MIN_PIECE_EPISODES, take_piece
+
+    queue = deque([_chunk(64) for _ in range(6)])
+    pieces = []
+    while queue:
+        pieces.append(take_piece(queue, workers=2, back=len(pieces) % 2 == 1))
+    sizes = [len(p.cells) for p in pieces]
+    assert sizes[:2] == [64, 64]  # whole chunks while plenty is queued
+    assert min(sizes) >= MIN_PIECE_EPISODES and sizes[-1] < 32  # small pieces at the end
+    assert sum(sizes) == 6 * 64
+    for p in pieces:  # each cell keeps its seeds and key
+        assert all(k == f"k{c[0]}" and s == (c[0],) for c, s, k in zip(p.cells, p.seeds, p.keys))
+    # several episodes per cell: the smallest piece still holds MIN_PIECE_EPISODES episodes
+    queue = deque([_chunk(16, episodes=4)])
+    piece = take_piece(queue, workers=8)
+    assert piece.n_episodes == MIN_PIECE_EPISODES and len(queue[0].cells) == 14
+    queue = deque([_chunk(3)])
+    assert len(take_piece(queue, workers=2).cells) == 3 and not queue  # too small to cut
+
+
+def test_pieces_of_cut_chunks_match_inline_and_resume(tmp_path):
+    kw = {"grid": "p_z0=-2:2:6,p_x0=-1:1:4,v_bz=3:3:1", "controllers": ["lqr"], "chunk_cells": 20}
+    inline = run(tmp_path / "one", workers=1, **kw)
+    pooled = run(tmp_path / "two", workers=2, **kw)
+    assert inline.chunks_run == 2 and pooled.chunks_run > 2  # the 20-cell chunk was cut
+    assert untimed(pooled.rows) == untimed(inline.rows)
+    assert run(tmp_path / "two", workers=2, **kw).chunks_run == 0
+
+
+def test_heatmaps_drawn_by_the_pool(tmp_path):
+    res = run(tmp_path / "p", workers=2, controllers=["lqr", "bench_policies:make_lqr"], chunk_cells=1)
+    for name in ("map_linear", "diff_linear"):
+        assert res.files[name].is_file() and res.files[name].stat().st_size > 10_000
+    assert json.loads((tmp_path / "p" / "summary.json").read_text())["run"]["workers"] == 2
+
+
+def test_heatmaps_drawn_here_when_the_pool_broke(tmp_path, monkeypatch):
+    from concurrent.futures.process import BrokenProcessPool
+
+    from benchmarks.executors import LocalPool
+
+    def broken(self, fn, *args):
+        raise BrokenProcessPool("a worker died")
+
+    monkeypatch.setattr(LocalPool, "submit", broken)
+    res = run(tmp_path / "b", workers=2, controllers=["lqr", "bench_policies:make_lqr"], chunk_cells=1)
+    assert res.files["map_linear"].is_file() and res.files["diff_linear"].is_file()
+
+
+def test_cli_entry_point_relays_the_status_and_freezes_the_heap(monkeypatch, capsys):
+    import gc
+
+    from benchmarks.success_map import cli
+
+    monkeypatch.setattr("sys.argv", ["ballcatch-benchmark", "--grid", "p_z0=1:0:2"])
+    try:
+        assert cli() == 2
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+    assert "grid" in capsys.readouterr().err
 
 
 def test_interrupt_with_worker_processes_keeps_finished_chunks(tmp_path):
