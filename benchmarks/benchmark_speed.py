@@ -1,6 +1,6 @@
 """Wall time of the default success map, and its speed-up from 1 to 2 workers, in one run.
 
-    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default] [--repeats 1]
+    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default] [--repeats 3]
 
 Runs ``ballcatch-benchmark`` end to end as a subprocess (interpreter start, imports,
 episodes, CSV/JSON/PNG output) into fresh temporary directories, once with
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--controllers", default="mpc,lqr,ppo")
     p.add_argument("--grid", default="default")
     p.add_argument("--dynamics", default="linear")
-    p.add_argument("--repeats", type=int, default=1,
+    p.add_argument("--repeats", type=int, default=3,
                    help="alternate the 1- and 2-worker runs this often and keep each one's fastest "
                         "(robust to other load on a shared machine)")
     args = p.parse_args(argv)
