@@ -24,6 +24,7 @@ import multiprocessing
 import os
 import re
 import sys
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
@@ -191,6 +192,7 @@ class LocalPool:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 2:
             raise ValueError(f"a LocalPool needs workers >= 2, got {workers!r}")
         self.workers = workers
+        self._stopper: threading.Thread | None = None
         self.executor = ProcessPoolExecutor(max_workers=workers - 1,
                                             mp_context=multiprocessing.get_context("spawn"))
         for _ in range(workers - 1):
@@ -202,11 +204,15 @@ class LocalPool:
 
     def release(self) -> None:
         """Let the processes stop in the background once their current task is done."""
-        self.executor.shutdown(wait=False, cancel_futures=True)
+        if self._stopper is None:
+            self._stopper = threading.Thread(target=self.executor.shutdown, name="ballcatch-pool-stop",
+                                             kwargs={"wait": True, "cancel_futures": True}, daemon=True)
+            self._stopper.start()
 
     def close(self) -> None:
-        """Cancel queued work and stop the processes (after their current task)."""
-        self.executor.shutdown(wait=True, cancel_futures=True)
+        """Cancel queued work and stop the processes (after their current task); waits for them."""
+        self.release()
+        self._stopper.join()
 
     def __enter__(self) -> LocalPool:
         return self

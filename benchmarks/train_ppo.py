@@ -71,6 +71,7 @@ HYPERPARAM_KEYS = frozenset({
     "n_envs", "vec_env", "policy", "policy_kwargs", "learning_rate", "n_steps", "batch_size",
     "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "clip_range", "max_grad_norm",
     "target_kl", "normalize", "torch_threads", "eval_freq", "eval_episodes", "eval_seed",
+    "env_kwargs",
 })
 _INT_KEYS = ("n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "eval_freq",
              "eval_episodes", "eval_seed")
@@ -189,6 +190,23 @@ def resolve_hyperparams(dynamics: str, hyperparams: str | Path | None = None,
     return hp
 
 
+def env_kwargs(hp: dict[str, Any], dynamics: str = "linear") -> dict[str, Any]:
+    """The env config fields of ``hp["env_kwargs"]`` (validated; lists become tuples).
+
+    They reach ``gym.make("BallCatch-v0", dynamics=..., **env_kwargs)`` for training and
+    for the evaluation that picks the best checkpoint, e.g. wider initial-condition
+    ranges than the env's defaults.
+    """
+    raw = hp.get("env_kwargs") or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"env_kwargs must be a mapping of BallCatchConfig fields, got {raw!r}")
+    if "dynamics" in raw:
+        raise ValueError("env_kwargs must not set dynamics (use --dynamics)")
+    kw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+    BallCatchConfig(dynamics=dynamics, **kw)  # raises on unknown fields and bad values
+    return kw
+
+
 def _validate(hp: dict[str, Any]) -> None:
     unknown = set(hp) - HYPERPARAM_KEYS
     if unknown:
@@ -212,6 +230,7 @@ def _validate(hp: dict[str, Any]) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
             raise ValueError(f"target_kl must be null or > 0, got {v!r}")
     _learning_rate(hp["learning_rate"])
+    env_kwargs(hp)
     if hp.get("vec_env", "dummy") not in ("dummy", "subproc"):
         raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {hp['vec_env']!r}")
     if hp.get("policy", "MlpPolicy") != "MlpPolicy":
@@ -359,7 +378,8 @@ def _callbacks(timesteps: int, hp: dict[str, Any], dynamics: str, out: Path, pro
             self.freq = hp.get("eval_freq", 50_000)
             self.episodes = hp.get("eval_episodes", 200)
             self.seed = hp.get("eval_seed", 1_000_000)
-            self.envs = [gym.make(ENV_ID, dynamics=dynamics) for _ in range(self.episodes)]
+            kw = env_kwargs(hp, dynamics)
+            self.envs = [gym.make(ENV_ID, dynamics=dynamics, **kw) for _ in range(self.episodes)]
             self.history: list[dict[str, float]] = []
             self.best: dict[str, float] | None = None
             self.next_eval = 0
@@ -514,7 +534,7 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
     set_random_seed(seed)
     vec_cls = SubprocVecEnv if hp.get("vec_env", "dummy") == "subproc" else DummyVecEnv
     venv = make_vec_env(ENV_ID, n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
-                        env_kwargs={"dynamics": dynamics})
+                        env_kwargs={"dynamics": dynamics, **env_kwargs(hp, dynamics)})
     norm = _normalize_kwargs(hp.get("normalize", True))
     if norm is not None:
         venv = VecNormalize(venv, gamma=hp.get("gamma", 0.99), **norm)
@@ -547,7 +567,7 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
         writer.writerows(history)
     plot_learning_curve(history, out / "learning_curve.png",
                         f"PPO on {ENV_ID} ({dynamics}), seed {seed}")
-    env_config = BallCatchConfig(dynamics=dynamics).to_dict()
+    env_config = BallCatchConfig(dynamics=dynamics, **env_kwargs(hp, dynamics)).to_dict()
     config = {"env_id": ENV_ID, "dynamics": dynamics, "timesteps": timesteps, "seed": seed,
               "hyperparams_file": str(hyperparams or DEFAULT_HYPERPARAMS.name),
               "hyperparams": _jsonable(hp), "env_config": _jsonable(env_config),

@@ -524,6 +524,21 @@ def test_heatmaps_drawn_by_the_pool(tmp_path):
     assert json.loads((tmp_path / "p" / "summary.json").read_text())["run"]["workers"] == 2
 
 
+def test_pool_close_after_release_waits_for_the_processes():
+    import os
+
+    from benchmarks.executors import LocalPool
+
+    pool = LocalPool(2, [])
+    pid = pool.submit(os.getpid).result()
+    assert pid != os.getpid()
+    pool.release()
+    pool.release()  # idempotent
+    pool.close()
+    with pytest.raises(ProcessLookupError):  # exited and reaped
+        os.kill(pid, 0)
+
+
 def test_heatmaps_drawn_here_when_the_pool_broke(tmp_path, monkeypatch):
     from concurrent.futures.process import BrokenProcessPool
 

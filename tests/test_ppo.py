@@ -26,9 +26,9 @@ TINY_STEPS = 2048
 
 # Regression guards for the shipped agents: success rate on episodes
 # env.reset(seed=10_000 + i), i < 50, of the default env config with each plant.
-# Measured when the agents were committed: default 0.84, nonlinear 0.32 (see
+# Measured when the agents were committed: default 0.84, nonlinear 0.60 (see
 # controllers/agents/*.json); each guard is 3 episodes below; not tuned to pass.
-SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.26}
+SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54}
 SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear"}
 GUARD_EPISODES = 50
 GUARD_SEED = 10_000
@@ -172,10 +172,35 @@ def test_resolve_hyperparams_sections_and_overrides(tmp_path):
     (["normalize.bogus=true"], ValueError),
     (["vec_env=ray"], ValueError),
     ("gamma=0.5", TypeError),
+    (["env_kwargs=[1, 2]"], ValueError),
+    (["env_kwargs={dynamics: nonlinear}"], ValueError),
+    (["env_kwargs={p_z0_range: [2, -2]}"], ValueError),
+    (["env_kwargs={bogus: 1}"], TypeError),
 ])
 def test_bad_hyperparams_raise(overrides, exc):
     with pytest.raises(exc):
         resolve_hyperparams("linear", None, overrides)
+
+
+def test_env_kwargs_reach_training_and_evaluation(tmp_path, monkeypatch):
+    """``env_kwargs`` widen the initial conditions of the training and evaluation envs."""
+    made = []
+    real_make = gym.make
+
+    def spy(env_id, **kw):
+        made.append(kw)
+        return real_make(env_id, **kw)
+
+    monkeypatch.setattr(gym, "make", spy)
+    wide = {"p_z0_range": [-4.0, 4.0], "v_bz_range": [-3.0, 6.0]}
+    run = train("linear", 512, seed=0, out=tmp_path / "w", progress_bar=False,
+                overrides={**TINY, "eval_freq": 10_000, "eval_episodes": 2, "env_kwargs": wide})
+    assert made and all(kw.get("p_z0_range") == (-4.0, 4.0) and kw.get("v_bz_range") == (-3.0, 6.0)
+                        for kw in made)
+    with open(run / "config.yaml") as fh:
+        config = yaml.safe_load(fh)
+    assert list(config["env_config"]["p_z0_range"]) == [-4.0, 4.0]
+    assert config["hyperparams"]["env_kwargs"] == wide
 
 
 def test_bad_train_arguments_raise(tmp_path):
