@@ -60,6 +60,7 @@ class PPOPolicy(Controller):
     Attributes
     ----------
     agent : stable_baselines3.PPO
+        From :meth:`load`, without a torch optimizer unless ``trainable=True``.
     model : ballcatch_env.LinearModel
         The env's model, for the action map (``control`` returns physical inputs).
     dynamics : str
@@ -103,7 +104,8 @@ class PPOPolicy(Controller):
 
     # ------------------------------------------------------------------ loading
     @classmethod
-    def load(cls, name_or_path: str | Path = "default", device: str = "cpu") -> PPOPolicy:
+    def load(cls, name_or_path: str | Path = "default", device: str = "cpu", trainable: bool = False,
+             ) -> PPOPolicy:
         """Load a shipped agent or one the caller trained.
 
         Parameters
@@ -116,6 +118,12 @@ class PPOPolicy(Controller):
             from ``<stem>_vecnormalize.pkl`` beside it.
         device : str
             Torch device for the network.
+        trainable : bool
+            Build the agent's torch optimizer, so that ``policy.agent`` can go on
+            training or be saved. By default it gets a stand-in instead: stable-baselines3
+            builds the optimizer on load, and a process's first torch optimizer imports
+            ``torch._dynamo`` (~0.8 s, 40 % of the load) for nothing inference needs.
+            Predictions are the same either way.
 
         Returns
         -------
@@ -166,6 +174,14 @@ class PPOPolicy(Controller):
             dynamics = metadata.get("dynamics", "linear")
         # The schedules are only needed to continue training; do not unpickle them.
         custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+        if not isinstance(trainable, bool):
+            raise TypeError(f"trainable must be a bool, got {type(trainable).__name__}")
+        if not trainable:
+            from stable_baselines3.common.save_util import load_from_zip_file
+
+            data, _, _ = load_from_zip_file(zip_path, device=device, custom_objects=custom)
+            kwargs = dict((data or {}).get("policy_kwargs") or {})
+            custom["policy_kwargs"] = {**kwargs, "optimizer_class": _InferenceOnlyOptimizer}
         agent = PPO.load(zip_path, device=device, custom_objects=custom)
         with open(norm_path, "rb") as fh:
             vecnorm = pickle.load(fh)
@@ -233,6 +249,26 @@ class PPOPolicy(Controller):
     def __repr__(self) -> str:
         src = self.source.name if self.source is not None else None
         return f"PPOPolicy(source={src!r}, dynamics={self.dynamics!r})"
+
+
+class _InferenceOnlyOptimizer:
+    """Stands in for the torch optimizer of an agent loaded for inference (see ``trainable``).
+
+    It accepts the saved optimizer state on load and refuses everything else with an
+    error that says how to load a trainable agent.
+    """
+
+    def __init__(self, params: Any, **kwargs: Any) -> None:
+        pass
+
+    def load_state_dict(self, state_dict: Any, strict: bool = True) -> None:
+        pass
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise RuntimeError(f"this PPO agent was loaded for inference only (its optimizer has no {name!r}); "
+                           "load it with PPOPolicy.load(..., trainable=True) to train or save it")
 
 
 def _read_metadata(zip_path: Path) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 pytest.importorskip("stable_baselines3")
-pytest.importorskip("torch")
+torch = pytest.importorskip("torch")
 
 import ballcatch_env  # noqa: E402,F401
 from benchmarks import train_ppo  # noqa: E402
@@ -278,6 +278,25 @@ def test_shipped_predict_repeatable_and_batch_consistent(shipped):
     sampled, _ = policy.predict(obs, deterministic=False)
     assert sampled.shape == a1.shape and np.all(np.abs(sampled) <= 1.0)
     assert not np.array_equal(sampled, a1)
+
+
+def test_inference_load_skips_the_optimizer_and_predicts_the_same(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import sys; from controllers import PPOPolicy; PPOPolicy.load('nonlinear')\n"
+            "print('torch._dynamo' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"  # no torch optimizer was built
+    fast, full = PPOPolicy.load("nonlinear"), PPOPolicy.load("nonlinear", trainable=True)
+    obs = _observations("nonlinear")
+    np.testing.assert_array_equal(fast.predict(obs)[0], full.predict(obs)[0])
+    assert isinstance(full.agent.policy.optimizer, torch.optim.Adam)
+    with pytest.raises(RuntimeError, match="trainable=True"):
+        fast.agent.save(tmp_path / "x.zip")
+    full.agent.save(tmp_path / "y.zip")  # the trainable one saves
+    with pytest.raises(TypeError, match="trainable"):
+        PPOPolicy.load("default", trainable="yes")
 
 
 def test_shipped_success_guard(shipped):
