@@ -15,6 +15,8 @@ import inspect
 import json
 import logging
 import math
+import sys
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -74,12 +76,34 @@ class Chunk:
 
 
 _CONTROLLERS: dict[tuple[str, str, str], Any] = {}
+# Terminal sets other processes computed (controllers.sets.cached_admissible_sets()),
+# handed over before the next controller is built here.
+_SHARED_SETS: dict[str, Any] = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def share_sets(sets: dict[str, Any] | None) -> None:
+    """Remember terminal sets another process computed, for the controllers built here next."""
+    if sets:
+        with _SHARED_LOCK:
+            _SHARED_SETS.update(sets)
+
+
+def _adopt_shared_sets() -> None:
+    with _SHARED_LOCK:
+        sets = dict(_SHARED_SETS)
+        _SHARED_SETS.clear()
+    if sets:
+        from controllers.sets import add_admissible_sets
+
+        add_admissible_sets(sets)
 
 
 def _controller(chunk: Chunk, model: Any) -> Any:
     """The chunk's controller, built once per process and configuration."""
     key = (chunk.controller, chunk.dynamics, chunk.env_kwargs)
     if key not in _CONTROLLERS:
+        _adopt_shared_sets()
         _CONTROLLERS[key] = build_controller(chunk.controller, model, chunk.dynamics)
     policy = _CONTROLLERS[key]
     single_thread_torch()  # per thread: chunks may run in a fresh thread with a cached policy
@@ -90,10 +114,11 @@ def _controller(chunk: Chunk, model: Any) -> Any:
     return policy
 
 
-def warm_up(configs: list[tuple[str, str, str]]) -> None:
+def warm_up(configs: list[tuple[str, str, str]]) -> dict[str, Any]:
     """Build (and cache) the controllers of ``(spec, dynamics, env_kwargs JSON)`` ahead of the chunks.
 
-    Errors are left for the chunks to report.
+    Errors are left for the chunks to report. Returns the terminal sets computed in
+    this process (for :func:`share_sets` in another), empty if none.
     """
     for spec, dynamics, env_kwargs in configs:
         key = (spec, dynamics, env_kwargs)
@@ -105,6 +130,8 @@ def warm_up(configs: list[tuple[str, str, str]]) -> None:
             _CONTROLLERS[key] = build_controller(spec, model, dynamics)
         except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
             logger.debug("warm-up of %s (%s) failed: %s", spec, dynamics, exc)
+    sets = sys.modules.get("controllers.sets")
+    return sets.cached_admissible_sets() if sets is not None else {}
 
 
 class PolicyCaller:

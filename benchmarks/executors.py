@@ -33,7 +33,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from .episodes import COLUMNS, Chunk, format_value, parse_row, run_chunk
+from .episodes import COLUMNS, Chunk, format_value, parse_row, run_chunk, share_sets
 
 __all__ = ["EXECUTORS", "ChunkFailures", "LocalPool", "ResultStore", "check_executor", "run_chunks"]
 
@@ -111,18 +111,24 @@ class ResultStore:
         return path
 
 
-def _warm_up(warm: list[tuple[str, str, str]], plots: bool) -> None:
+def _warm_up(warm: list[tuple[str, str, str]], plots: bool) -> dict[str, Any]:
     from .episodes import warm_up
 
     if plots:
         from .plots import warm_up as warm_up_plots
 
         warm_up_plots()
-    warm_up(warm)
+    sets = warm_up(warm)
     # What the imports and controllers made lives as long as the process: keep it out of
     # the collector's passes, during the chunks and at the process's exit (which the
     # main process waits for; with matplotlib and scipy loaded it took ~0.3 s).
     gc.freeze()
+    return sets
+
+
+def _share_warm_up_sets(future: Future) -> None:
+    if not future.cancelled() and future.exception() is None:
+        share_sets(future.result())
 
 
 def _run_chunk_task(chunk: Chunk, sys_path: list[str] | None = None) -> Rows:
@@ -196,7 +202,9 @@ class LocalPool:
         self.executor = ProcessPoolExecutor(max_workers=workers - 1,
                                             mp_context=multiprocessing.get_context("spawn"))
         for _ in range(workers - 1):
-            self.executor.submit(_warm_up, warm, plots)
+            # The terminal sets the warm-up computes go to this process too, so that it
+            # need not compute them again when it builds the same controller.
+            self.executor.submit(_warm_up, warm, plots).add_done_callback(_share_warm_up_sets)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
         """Run ``fn(*args)`` in one of the processes (``fn`` and ``args`` must pickle)."""

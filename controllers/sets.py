@@ -14,8 +14,10 @@ X_f has no interior. The computation still terminates and returns that flat set.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -26,6 +28,8 @@ __all__ = [
     "controllability_rank",
     "admissible_constraints",
     "maximal_admissible_set",
+    "cached_admissible_sets",
+    "add_admissible_sets",
     "MaximalAdmissibleSetError",
     "TerminalSet",
     "terminal_set",
@@ -175,6 +179,71 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         raise ValueError(f"max_iter must be a non-negative int, got {max_iter!r}")
     if tol < 0:
         raise ValueError(f"tol must be >= 0, got {tol}")
+    key = _cache_key(A_K, F, g, int(max_iter), float(tol))
+    if key in _MAS_CACHE:
+        _MAS_CACHE.move_to_end(key)
+        H, h, k_star = _MAS_CACHE[key]
+        return Polytope(H, h), k_star
+    P, k_star = _maximal_admissible_set(A_K, F, g, int(max_iter), float(tol), raise_on_failure)
+    if k_star >= 0:
+        _MAS_CACHE[key] = (P.H, P.h, k_star)
+        while len(_MAS_CACHE) > _MAS_CACHE_SIZE:
+            _MAS_CACHE.popitem(last=False)
+    return P, k_star
+
+
+#: Results of :func:`maximal_admissible_set` by a hash of its inputs: building MPC
+#: controllers for the same model and weights (a horizon sweep, the benchmark's
+#: chunks, another process's warm-up) computes X_f once.
+_MAS_CACHE: OrderedDict[str, tuple[np.ndarray, np.ndarray, int]] = OrderedDict()
+_MAS_CACHE_SIZE = 32
+
+
+def _cache_key(A_K: np.ndarray, F: np.ndarray, g: np.ndarray, max_iter: int, tol: float) -> str:
+    digest = hashlib.sha256(f"{A_K.shape} {F.shape} {max_iter} {tol!r}".encode())
+    for a in (A_K, F, g):
+        digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return digest.hexdigest()
+
+
+def cached_admissible_sets() -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
+    """The maximal admissible sets computed in this process, by input hash: (H, h, k_star).
+
+    With :func:`add_admissible_sets` another process can reuse them (their keys hash
+    the exact inputs, so a set is only ever reused for the same A_K, F, g, max_iter, tol).
+    """
+    return dict(_MAS_CACHE)
+
+
+def add_admissible_sets(sets: dict[str, tuple[Any, Any, int]]) -> None:
+    """Add results of :func:`cached_admissible_sets` (from another process) to this one's.
+
+    Raises
+    ------
+    TypeError, ValueError
+        If an entry is not (H, h, k_star) of matching shapes with k_star >= 0.
+    """
+    if not isinstance(sets, dict):
+        raise TypeError(f"sets must be a dict from cached_admissible_sets(), got {type(sets).__name__}")
+    checked = {}
+    for key, entry in sets.items():
+        if not isinstance(key, str) or not isinstance(entry, tuple) or len(entry) != 3:
+            raise TypeError("each entry must map a str key to (H, h, k_star)")
+        H, h, k_star = (np.asarray(entry[0], dtype=np.float64), np.asarray(entry[1], dtype=np.float64),
+                        entry[2])
+        if H.ndim != 2 or h.shape != (H.shape[0],) or not isinstance(k_star, int) or k_star < 0:
+            raise ValueError(f"bad admissible-set entry {key[:12]}: H {H.shape}, h {h.shape}, "
+                             f"k_star {k_star!r}")
+        checked[key] = (H, h, k_star)
+    for key, entry in checked.items():
+        _MAS_CACHE[key] = entry
+    while len(_MAS_CACHE) > _MAS_CACHE_SIZE:
+        _MAS_CACHE.popitem(last=False)
+
+
+def _maximal_admissible_set(A_K: np.ndarray, F: np.ndarray, g: np.ndarray, max_iter: int, tol: float,
+                            raise_on_failure: bool) -> tuple[Polytope, int]:
+    n = A_K.shape[0]
     norms = np.linalg.norm(F, axis=1)
     zero = norms <= _NORM_EPS
     if np.any(g[zero] < -tol):

@@ -539,6 +539,37 @@ def test_pool_close_after_release_waits_for_the_processes():
         os.kill(pid, 0)
 
 
+def test_warm_up_hands_its_terminal_set_to_this_process():
+    import time
+
+    import benchmarks.episodes as episodes
+    import controllers.sets as sets_module
+    from ballcatch_env import BallCatchConfig, linear_model
+    from benchmarks.executors import LocalPool
+    from controllers import MPCController
+
+    episodes._SHARED_SETS.clear()
+    pool = LocalPool(2, [("mpc", "linear", "{}")])
+    try:
+        deadline = time.monotonic() + 120
+        while not episodes._SHARED_SETS and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        pool.close()
+    assert episodes._SHARED_SETS
+    sets_module._MAS_CACHE.clear()
+    episodes._adopt_shared_sets()
+    adopted = set(sets_module._MAS_CACHE)
+    assert adopted and not episodes._SHARED_SETS
+    model = linear_model(BallCatchConfig())
+    shared = MPCController(model)._shortcut_set
+    assert set(sets_module._MAS_CACHE) == adopted  # built from the shared set: nothing computed
+    sets_module._MAS_CACHE.clear()
+    fresh = MPCController(model)._shortcut_set
+    np.testing.assert_array_equal(shared.H, fresh.H)
+    np.testing.assert_array_equal(shared.h, fresh.h)
+
+
 def test_heatmaps_drawn_here_when_the_pool_broke(tmp_path, monkeypatch):
     from concurrent.futures.process import BrokenProcessPool
 

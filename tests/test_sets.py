@@ -593,3 +593,43 @@ def test_convex_hull_2d():
     assert len(idx) == 4 and polygon_area(pts[idx]) == pytest.approx(1.0)
     assert len(convex_hull_2d(np.array([[1.0, 1.0], [1.0, 1.0]]))) == 1
     assert len(convex_hull_2d(np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]))) == 2
+
+
+# ------------------------------------------------------------------ cache
+def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
+    import controllers.sets as sets_module
+
+    model, lqr, _ = paper
+    A_K = model.A + model.B @ lqr.K
+    F, g = sets_module.admissible_constraints(model, lqr.K)
+    sets_module._MAS_CACHE.clear()
+    first, k1 = sets_module.maximal_admissible_set(A_K, F, g)
+    again, k2 = sets_module.maximal_admissible_set(A_K, F, g)
+    assert k1 == k2 and len(sets_module._MAS_CACHE) == 1
+    np.testing.assert_array_equal(first.H, again.H)
+    np.testing.assert_array_equal(first.h, again.h)
+    # any change of the inputs is a new computation
+    sets_module.maximal_admissible_set(A_K, F, g * 1.01)
+    sets_module.maximal_admissible_set(A_K, F, g, tol=1e-8)
+    assert len(sets_module._MAS_CACHE) == 3
+    # another process's results: export, forget, adopt, and the next call is a hit
+    exported = sets_module.cached_admissible_sets()
+    sets_module._MAS_CACHE.clear()
+    sets_module.add_admissible_sets(exported)
+    hit, k3 = sets_module.maximal_admissible_set(A_K, F, g)
+    assert k3 == k1
+    np.testing.assert_array_equal(hit.H, first.H)
+    np.testing.assert_array_equal(hit.h, first.h)
+
+
+@pytest.mark.parametrize("bad, exc", [
+    ([], TypeError),
+    ({"k": (np.zeros((2, 8)), np.zeros(2))}, TypeError),
+    ({"k": (np.zeros((2, 8)), np.zeros(3), 0)}, ValueError),
+    ({"k": (np.zeros((2, 8)), np.zeros(2), -1)}, ValueError),
+])
+def test_add_admissible_sets_rejects_bad_entries(bad, exc):
+    from controllers.sets import add_admissible_sets
+
+    with pytest.raises(exc):
+        add_admissible_sets(bad)
