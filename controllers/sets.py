@@ -30,6 +30,7 @@ __all__ = [
     "maximal_admissible_set",
     "cached_admissible_sets",
     "add_admissible_sets",
+    "clear_admissible_sets",
     "MaximalAdmissibleSetError",
     "TerminalSet",
     "terminal_set",
@@ -213,6 +214,11 @@ def cached_admissible_sets() -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
     the exact inputs, so a set is only ever reused for the same A_K, F, g, max_iter, tol).
     """
     return dict(_MAS_CACHE)
+
+
+def clear_admissible_sets() -> None:
+    """Forget the cached maximal admissible sets (e.g. to time their computation)."""
+    _MAS_CACHE.clear()
 
 
 def add_admissible_sets(sets: dict[str, tuple[Any, Any, int]]) -> None:

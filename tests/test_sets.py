@@ -602,19 +602,19 @@ def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
     model, lqr, _ = paper
     A_K = model.A + model.B @ lqr.K
     F, g = sets_module.admissible_constraints(model, lqr.K)
-    sets_module._MAS_CACHE.clear()
+    sets_module.clear_admissible_sets()
     first, k1 = sets_module.maximal_admissible_set(A_K, F, g)
     again, k2 = sets_module.maximal_admissible_set(A_K, F, g)
-    assert k1 == k2 and len(sets_module._MAS_CACHE) == 1
+    assert k1 == k2 and len(sets_module.cached_admissible_sets()) == 1
     np.testing.assert_array_equal(first.H, again.H)
     np.testing.assert_array_equal(first.h, again.h)
     # any change of the inputs is a new computation
     sets_module.maximal_admissible_set(A_K, F, g * 1.01)
     sets_module.maximal_admissible_set(A_K, F, g, tol=1e-8)
-    assert len(sets_module._MAS_CACHE) == 3
+    assert len(sets_module.cached_admissible_sets()) == 3
     # another process's results: export, forget, adopt, and the next call is a hit
     exported = sets_module.cached_admissible_sets()
-    sets_module._MAS_CACHE.clear()
+    sets_module.clear_admissible_sets()
     sets_module.add_admissible_sets(exported)
     hit, k3 = sets_module.maximal_admissible_set(A_K, F, g)
     assert k3 == k1
