@@ -338,7 +338,8 @@ class TerminalSet(Polytope):
     A_K : ndarray
         The closed-loop matrix.
     seconds : float
-        Wall time of the computation.
+        Wall time of the call (a fraction of a millisecond when the set came from the
+        cache of :func:`maximal_admissible_set`).
     interior : bool
         ``has_interior()`` at the default tolerance.
     """
