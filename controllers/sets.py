@@ -169,6 +169,12 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
     -------
     (Polytope, k_star)
         k_star is -1 when not converged (only with raise_on_failure=False).
+
+    Notes
+    -----
+    Converged results are cached by a hash of (A_K, F, g, max_iter, tol): the same
+    inputs again return the same set at once (:func:`cached_admissible_sets`,
+    :func:`add_admissible_sets`, :func:`clear_admissible_sets`).
     """
     A_K = _matrix("A_K", A_K, (None, None))
     n = A_K.shape[0]
