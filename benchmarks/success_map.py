@@ -471,7 +471,7 @@ def _start_figures(rows: list[dict[str, Any]], grid: Grid, labels: list[str], dy
                 try:
                     future = pool.submit(fn, maps, grid, labels, d, path)
                 except (BrokenProcessPool, RuntimeError):  # a crashed or closed pool: draw here
-                    future = None
+                    pass
             jobs.append((name, partial(fn, maps, grid, labels, d, path), future))
     return jobs
 
