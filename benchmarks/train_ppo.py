@@ -533,8 +533,9 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
     torch.set_num_threads(hp.get("torch_threads", 1))
     set_random_seed(seed)
     vec_cls = SubprocVecEnv if hp.get("vec_env", "dummy") == "subproc" else DummyVecEnv
+    env_fields = env_kwargs(hp, dynamics)
     venv = make_vec_env(ENV_ID, n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
-                        env_kwargs={"dynamics": dynamics, **env_kwargs(hp, dynamics)})
+                        env_kwargs={"dynamics": dynamics, **env_fields})
     norm = _normalize_kwargs(hp.get("normalize", True))
     if norm is not None:
         venv = VecNormalize(venv, gamma=hp.get("gamma", 0.99), **norm)
@@ -567,7 +568,7 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
         writer.writerows(history)
     plot_learning_curve(history, out / "learning_curve.png",
                         f"PPO on {ENV_ID} ({dynamics}), seed {seed}")
-    env_config = BallCatchConfig(dynamics=dynamics, **env_kwargs(hp, dynamics)).to_dict()
+    env_config = BallCatchConfig(dynamics=dynamics, **env_fields).to_dict()
     config = {"env_id": ENV_ID, "dynamics": dynamics, "timesteps": timesteps, "seed": seed,
               "hyperparams_file": str(hyperparams or DEFAULT_HYPERPARAMS.name),
               "hyperparams": _jsonable(hp), "env_config": _jsonable(env_config),

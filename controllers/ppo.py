@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -177,10 +178,12 @@ class PPOPolicy(Controller):
         if not isinstance(trainable, bool):
             raise TypeError(f"trainable must be a bool, got {type(trainable).__name__}")
         if not trainable:
-            from stable_baselines3.common.save_util import load_from_zip_file
+            from stable_baselines3.common.save_util import json_to_data
 
-            data, _, _ = load_from_zip_file(zip_path, device=device, custom_objects=custom)
-            kwargs = dict((data or {}).get("policy_kwargs") or {})
+            # Only the saved policy_kwargs (the network), without loading the weights twice.
+            with zipfile.ZipFile(zip_path) as archive:
+                data = json_to_data(archive.read("data").decode(), custom_objects=custom)
+            kwargs = dict(data.get("policy_kwargs") or {})
             custom["policy_kwargs"] = {**kwargs, "optimizer_class": _InferenceOnlyOptimizer}
         agent = PPO.load(zip_path, device=device, custom_objects=custom)
         with open(norm_path, "rb") as fh:
