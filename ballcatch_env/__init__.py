@@ -13,12 +13,13 @@ from .config import CONSTRAINT_PRESETS, DYNAMICS, BallCatchConfig
 from .dynamics import linear_step, nonlinear_step, segment_approach
 from .env import OPTION_KEYS, BallCatchEnv
 from .model import INPUT_NAMES, STATE_NAMES, LinearModel, linear_model
+from .rules import start_state
 from .vector_env import BallCatchVectorEnv
 
 __all__ = [
     "BallCatchConfig", "BallCatchEnv", "BallCatchVectorEnv", "LinearModel", "linear_model",
     "linear_step", "nonlinear_step", "segment_approach", "OPTION_KEYS", "STATE_NAMES",
-    "INPUT_NAMES", "CONSTRAINT_PRESETS", "DYNAMICS", "ENV_ID", "__version__",
+    "INPUT_NAMES", "start_state", "CONSTRAINT_PRESETS", "DYNAMICS", "ENV_ID", "__version__",
 ]
 
 __version__ = "0.1.0"
