@@ -9,8 +9,8 @@ Importing the package registers ``BallCatch-v0`` (with a native vector entry poi
 
 from gymnasium.envs.registration import register, registry
 
-from .config import CONSTRAINT_PRESETS, DYNAMICS, BallCatchConfig
-from .dynamics import linear_step, nonlinear_step, segment_approach
+from .config import CONSTRAINT_MODES, CONSTRAINT_PRESETS, DYNAMICS, BallCatchConfig
+from .dynamics import linear_step, nonlinear_step, segment_approach, thrust_acceleration
 from .env import OPTION_KEYS, BallCatchEnv
 from .model import INPUT_NAMES, STATE_NAMES, LinearModel, linear_model
 from .rules import start_state
@@ -18,8 +18,9 @@ from .vector_env import BallCatchVectorEnv
 
 __all__ = [
     "BallCatchConfig", "BallCatchEnv", "BallCatchVectorEnv", "LinearModel", "linear_model",
-    "linear_step", "nonlinear_step", "segment_approach", "OPTION_KEYS", "STATE_NAMES",
-    "INPUT_NAMES", "start_state", "CONSTRAINT_PRESETS", "DYNAMICS", "ENV_ID", "__version__",
+    "linear_step", "nonlinear_step", "segment_approach", "thrust_acceleration", "OPTION_KEYS",
+    "STATE_NAMES", "INPUT_NAMES", "start_state", "CONSTRAINT_PRESETS", "CONSTRAINT_MODES",
+    "DYNAMICS", "ENV_ID", "__version__",
 ]
 
 __version__ = "0.1.0"

@@ -11,11 +11,13 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-__all__ = ["BallCatchConfig", "CONSTRAINT_PRESETS", "DYNAMICS"]
+__all__ = ["BallCatchConfig", "CONSTRAINT_PRESETS", "CONSTRAINT_MODES", "DYNAMICS"]
 
 CONSTRAINT_PRESETS = ("physical", "paper")
 DYNAMICS = ("linear", "nonlinear")
+CONSTRAINT_MODES = ("count", "terminate", "penalize")
 _RANGE_FIELDS = ("p_z0_range", "p_x0_range", "p_y0_range", "v_bz_range")
+_CHOICES = {"constraints": CONSTRAINT_PRESETS, "dynamics": DYNAMICS, "constraint_mode": CONSTRAINT_MODES}
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,18 @@ class BallCatchConfig:
         Reward subtracted when the failure bound terminates the episode.
     velocity_cost : float
         Weight of the relative speed in the per-step cost (s); see the env's reward.
+    constraint_mode : {"count", "terminate", "penalize"}
+        What the env does with a step that breaks the paper's state constraints (eq. 15):
+        ``"count"`` only counts it in info; ``"terminate"`` ends the episode as a failure
+        (minus ``failure_penalty``; safe-control-gym's ``done_on_violation``);
+        ``"penalize"`` subtracts ``constraint_penalty`` times the step's cost
+        (``info["cost"]``, the largest normalized excess) from the reward.
+    constraint_penalty : float
+        Weight of the step's eq. 15 cost in the reward under ``"penalize"``.
+    catch_speed_max : float or None
+        A contact counts as a catch only at a relative speed |v| <= this (m/s); a faster
+        contact is a collision: not a success, the episode ends as a failure. None (the
+        paper): any speed.
     """
 
     dt: float = 0.05
@@ -98,25 +112,31 @@ class BallCatchConfig:
     catch_bonus: float = 10.0
     failure_penalty: float = 10.0
     velocity_cost: float = 0.1
+    constraint_mode: str = "count"
+    constraint_penalty: float = 1.0
+    catch_speed_max: float | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in _RANGE_FIELDS:
                 self._check_range(f.name, value)
-            elif f.name in ("constraints", "dynamics"):
-                allowed = CONSTRAINT_PRESETS if f.name == "constraints" else DYNAMICS
+            elif f.name in _CHOICES:
+                allowed = _CHOICES[f.name]
                 if value not in allowed:
                     raise ValueError(f"{f.name} must be one of {allowed}, got {value!r}")
-            else:
+            elif not (f.name == "catch_speed_max" and value is None):
                 self._check_number(f.name, value)
         positive = ("dt", "gravity", "thrust_max", "body_rate_max", "tilt_max", "v_max",
                     "plant_dt", "catch_radius", "episode_duration", "position_limit",
                     "velocity_limit", "angle_limit")
+        if self.catch_speed_max is not None:
+            positive += ("catch_speed_max",)
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("obs_noise_std", "catch_bonus", "failure_penalty", "velocity_cost"):
+        for name in ("obs_noise_std", "catch_bonus", "failure_penalty", "velocity_cost",
+                     "constraint_penalty"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.tilt_max >= self.angle_limit:

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["segment_approach", "linear_step", "nonlinear_step", "nonlinear_derivative"]
+__all__ = ["segment_approach", "linear_step", "nonlinear_step", "nonlinear_derivative",
+           "thrust_acceleration"]
 
 
 def segment_approach(
@@ -62,6 +63,17 @@ def linear_step(x: np.ndarray, u: np.ndarray, dt: float, gravity: float) -> np.n
     out[4] = x[4] - dg * x[7]
     np.add(x[5:8], dt * u, out=out[5:8])
     return out
+
+
+def thrust_acceleration(f, theta, phi):
+    """Relative acceleration of the nonlinear plant: f R(theta, phi) e3 (eq. 3, yaw 0).
+
+    ``f * [cos(phi) sin(theta), -sin(phi), cos(phi) cos(theta)]``; gravity cancels in the
+    relative frame. Works on floats and on arrays (numpy broadcasting); returns a tuple
+    (a_x, a_y, a_z).
+    """
+    cph = np.cos(phi)
+    return f * cph * np.sin(theta), -f * np.sin(phi), f * cph * np.cos(theta)
 
 
 def nonlinear_derivative(x: np.ndarray, u: np.ndarray) -> np.ndarray:

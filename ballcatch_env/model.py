@@ -43,6 +43,10 @@ class LinearModel:
         The constraint preset the bounds come from ("physical" or "paper").
     gravity : float
         g in m/s^2, as in the config the model was built from.
+    config : BallCatchConfig or None
+        The config the model was built from (``linear_model`` sets it): the plant
+        (``config.dynamics``), the catch radius, the episode length, the failure bounds.
+        Controllers read these here, never from the env.
     action_offset, action_scale : ndarray, shape (3,)
         The action map u = action_offset + action_scale * a (see :meth:`to_physical`).
     """
@@ -56,6 +60,7 @@ class LinearModel:
     x_max: np.ndarray
     constraints: str = "physical"
     gravity: float = 9.81
+    config: BallCatchConfig | None = field(default=None, repr=False)
     action_scale: np.ndarray = field(init=False, repr=False)
     action_offset: np.ndarray = field(init=False, repr=False)
 
@@ -74,6 +79,11 @@ class LinearModel:
             raise ValueError("x_min must lie below x_max")
         object.__setattr__(self, "action_scale", _readonly((self.u_max - self.u_min) / 2))
         object.__setattr__(self, "action_offset", _readonly((self.u_max + self.u_min) / 2))
+
+    @property
+    def dynamics(self) -> str:
+        """The plant the model's env runs: ``"linear"`` (this model exactly) or ``"nonlinear"``."""
+        return self.config.dynamics if self.config is not None else "linear"
 
     @property
     def n_states(self) -> int:
@@ -143,4 +153,4 @@ def linear_model(config: BallCatchConfig | None = None) -> LinearModel:
     u_max = np.array([c.thrust_max, c.body_rate_max, c.body_rate_max])
     u_min = np.array([c.thrust_min, -c.body_rate_max, -c.body_rate_max])
     return LinearModel(A=A, B=B, dt=dt, u_min=u_min, u_max=u_max, x_min=-x_max, x_max=x_max,
-                       constraints=c.constraints, gravity=g)
+                       constraints=c.constraints, gravity=g, config=c)
