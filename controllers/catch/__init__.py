@@ -4,6 +4,6 @@ The ceiling of the success map (``benchmarks.ceiling``) and the ``InterceptMPC``
 share these programs, so the catch test is written once.
 """
 
-from .types import RULE_SETS, CatchPlan, Catchability
+from .types import RULE_SETS, Catchability, CatchPlan
 
 __all__ = ["RULE_SETS", "CatchPlan", "Catchability"]
