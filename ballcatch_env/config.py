@@ -16,6 +16,11 @@ __all__ = ["BallCatchConfig", "CONSTRAINT_PRESETS", "CONSTRAINT_MODES", "DYNAMIC
 CONSTRAINT_PRESETS = ("physical", "paper")
 DYNAMICS = ("linear", "nonlinear")
 CONSTRAINT_MODES = ("count", "terminate", "penalize")
+#: Documented limits: beyond them a config is refused (the work per step or episode, or
+#: float32 observations, would blow up).
+MAX_EPISODE_STEPS = 1_000_000
+MAX_PLANT_SUBSTEPS = 1000
+MAX_MAGNITUDE = 1e6
 _RANGE_FIELDS = ("p_z0_range", "p_x0_range", "p_y0_range", "v_bz_range")
 _CHOICES = {"constraints": CONSTRAINT_PRESETS, "dynamics": DYNAMICS, "constraint_mode": CONSTRAINT_MODES}
 
@@ -53,11 +58,13 @@ class BallCatchConfig:
         The controllers' model is the linear one either way.
     plant_dt : float
         RK4 sub-step of the nonlinear plant in s; ``dt`` is split into
-        ``ceil(dt / plant_dt)`` equal sub-steps.
+        ``ceil(dt / plant_dt)`` equal sub-steps (at most ``MAX_PLANT_SUBSTEPS`` = 1000).
     catch_radius : float
         The ball counts as caught when the relative distance falls to this (m).
     episode_duration : float
-        Episode length in s; the episode truncates after ``round(duration / dt)`` steps.
+        Episode length in s; the episode truncates after ``round(duration / dt)`` steps
+        (at most ``MAX_EPISODE_STEPS`` = 1e6). ``thrust_max``, ``position_limit`` and
+        ``velocity_limit`` are at most ``MAX_MAGNITUDE`` = 1e6.
     p_z0_range, p_x0_range, p_y0_range : tuple of float
         (low, high) in m from which the initial relative position is drawn uniformly.
     v_bz_range : tuple of float
@@ -143,10 +150,20 @@ class BallCatchConfig:
             raise ValueError(
                 f"tilt_max ({self.tilt_max}) must be below angle_limit ({self.angle_limit})"
             )
+        steps = self.episode_duration / self.dt
+        if not steps <= MAX_EPISODE_STEPS:
+            raise ValueError(f"episode_duration / dt = {steps:.3g} steps; at most {MAX_EPISODE_STEPS}")
         if self.max_episode_steps < 1:
             raise ValueError(
                 f"episode_duration ({self.episode_duration}) must cover at least one dt ({self.dt})"
             )
+        if not self.dt / self.plant_dt <= MAX_PLANT_SUBSTEPS:
+            raise ValueError(f"plant_dt ({self.plant_dt}) gives {self.dt / self.plant_dt:.3g} RK4 "
+                             f"sub-steps per dt ({self.dt}); at most {MAX_PLANT_SUBSTEPS}")
+        for name in ("thrust_max", "position_limit", "velocity_limit"):
+            if getattr(self, name) > MAX_MAGNITUDE:
+                raise ValueError(f"{name} ({getattr(self, name)}) is beyond {MAX_MAGNITUDE:g}: the "
+                                 "observations would overflow float32")
         if self.tilt_max >= math.pi / 2:
             raise ValueError(f"tilt_max must be below pi/2, got {self.tilt_max}")
         for name, limit in (("p_z0_range", self.position_limit),

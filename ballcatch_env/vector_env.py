@@ -1,4 +1,4 @@
-"""Native numpy-batched vector version of ``BallCatch-v0``."""
+"""Native batched vector version of ``BallCatch-v0``."""
 
 from __future__ import annotations
 
@@ -10,31 +10,35 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from . import fast_step
+from . import kernels
 from .config import BallCatchConfig
-from .dynamics import linear_step, nonlinear_step, segment_approach
 from .env import (
     IC_BLOCK,
     OPTION_KEYS,
-    VIOLATION_TOL,
+    config_ranges,
     observation_bound,
-    parse_action,
+    option_limits,
+    option_value,
     parse_options,
-    scale_uniforms,
 )
+from .kernels import BOOL_ROWS, FLOAT_ROWS
 from .model import linear_model
+from .rules import rule_params
 
 __all__ = ["BallCatchVectorEnv"]
 
+_STEP_KEYS = ("is_success", "distance", "cost", "constraint_violation", "constraint_violations",
+              "collision", "out_of_bounds")
+
 
 class BallCatchVectorEnv(VectorEnv):
-    """``num_envs`` copies of :class:`BallCatchEnv` stepped as one numpy batch.
+    """``num_envs`` copies of :class:`BallCatchEnv` stepped as one batch.
 
-    Same dynamics, catch test, reward and info as the single env. Autoreset mode is
-    ``NEXT_STEP`` (gymnasium's default): the step after an episode ends resets that
-    sub-env, ignores its action and returns reward 0. ``reset(seed=s)`` seeds sub-env
-    i with ``s + i``; with the same seeds and actions the outputs equal those of
-    ``num_envs`` single envs exactly.
+    Same dynamics, rules, reward and info as the single env: both run the one
+    definition in :mod:`.rules` and :mod:`.dynamics`, here in a loop that numba compiles
+    (:mod:`.kernels`). ``reset(seed=s)`` seeds sub-env i with ``s + i``; with the same
+    seeds and actions the outputs equal those of gymnasium's ``SyncVectorEnv`` over
+    ``num_envs`` single envs exactly, in every autoreset mode.
 
     Parameters
     ----------
@@ -43,260 +47,274 @@ class BallCatchVectorEnv(VectorEnv):
     max_episode_steps : int, optional
         Truncation step count (``gym.make_vec`` passes the registration's); the
         episode also truncates at the config's ``episode_duration``.
-    render_mode : None
-        Rendering is offered by the single env only.
+    render_mode : {None, "rgb_array"}
+        ``"rgb_array"``: ``render()`` returns a tuple of the sub-envs' frames (what
+        gymnasium's vector ``RecordVideo`` takes).
     use_numba : bool, optional
-        Step the linear plant with the fused numba kernel of :mod:`.fast_step` (same
-        results to the bit). Default: where numba is installed (the ``fast`` extra).
+        Run the compiled loops (default where numba is installed); ``False`` runs the
+        same functions interpreted (identical results, far slower).
+    autoreset_mode : AutoresetMode or str
+        ``NEXT_STEP`` (default): the step after an episode ends resets that sub-env,
+        ignores its action and returns reward 0. ``SAME_STEP``: the ending step resets
+        at once and returns the new episode's first observation, with ``final_obs`` and
+        ``final_info`` in info. ``DISABLED``: no autoreset; reset ended sub-envs with
+        ``reset(options={"reset_mask": mask})``.
     **config
         Fields of :class:`BallCatchConfig`.
 
     Reset options take the single env's keys; each value is a scalar or an array of
-    shape (num_envs,), to pin every sub-env's first initial condition at once.
-    Info arrays come with gymnasium's ``_key`` masks.
+    shape (num_envs,). Info arrays come with gymnasium's ``_key`` masks.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None,
                  render_mode: str | None = None, use_numba: bool | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  **config: Any) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError("BallCatchVectorEnv does not render; use BallCatchEnv for frames")
-        self.num_envs = int(num_envs)
-        if use_numba is None:
-            use_numba = fast_step.AVAILABLE
-        self.config = BallCatchConfig(**config)
-        self.model = linear_model(self.config)
-        self.render_mode = None
-        steps = self.config.max_episode_steps
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                             f"got {autoreset_mode!r}") from None
+        if use_numba and not kernels.AVAILABLE:
+            raise ValueError("use_numba=True needs numba: pip install numba")
+        self.num_envs = n = int(num_envs)
+        self.config = c = BallCatchConfig(**config)
+        self.model = linear_model(c)
+        self.render_mode = render_mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        steps = c.max_episode_steps
         if max_episode_steps is not None:
             if int(max_episode_steps) < 1:
                 raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
             steps = min(steps, int(max_episode_steps))
         self.max_episode_steps = steps
-        high = observation_bound(self.config).astype(np.float32)
+        high = observation_bound(c).astype(np.float32)
         self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        c = self.config
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
         self._obs_low = self.single_observation_space.low.astype(np.float64)
         self._obs_high = self.single_observation_space.high.astype(np.float64)
-        self._limits = {"p_z0": c.position_limit, "p_x0": c.position_limit,
-                        "p_y0": c.position_limit, "v_bz": c.velocity_limit}
-        self._ranges = np.array([c.p_z0_range, c.p_x0_range, c.v_bz_range, c.p_y0_range])
-        self._bound = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3
-                               + [c.angle_limit] * 2)[:, None]
-        self._cons_rows = np.array([3, 4, 6, 7])  # eq. 15: vx, vy, theta, phi
-        self._cons_lim = np.array([c.v_max, c.v_max, c.tilt_max, c.tilt_max])[:, None] + VIOLATION_TOL
-        if use_numba and not fast_step.AVAILABLE:
-            raise ValueError("use_numba=True needs numba: pip install 'ballcatch[fast]'")
-        self._kernel = self._reset_kernel = None
-        if use_numba and c.dynamics == "linear":
-            self._kernel, self._reset_kernel = fast_step.kernels()
-        self._off_flat = self.model.action_offset.copy()
-        self._scale_flat = self.model.action_scale.copy()
-        self._kernel_params = np.array([
-            c.dt, c.gravity, c.catch_radius, c.v_max + VIOLATION_TOL, c.tilt_max + VIOLATION_TOL,
-            c.position_limit, c.velocity_limit, c.angle_limit, c.velocity_cost, c.catch_bonus,
-            c.failure_penalty])
-        self._u_scale = self.model.action_scale[:, None]
-        self._u_off = self.model.action_offset[:, None]
+        self._limits = option_limits(c)
+        self._ranges = config_ranges(c)
+        self._loops = kernels.loops(kernels.AVAILABLE if use_numba is None else bool(use_numba))
+        self._prec = kernels.params_record(rule_params(c))
         self._rngs: list[np.random.Generator] | None = None
-        n = self.num_envs
         self._x = np.zeros((8, n))  # component-first: one contiguous row per state
+        self._x_next = np.zeros((8, n))
+        self._obs = np.zeros((n, 8), dtype=np.float32)
+        self._ic = np.zeros((4, n))
         self._steps = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=bool)
         self._reset_called = False
         self._ic_blocks = np.zeros((n, IC_BLOCK, 4))
         self._ic_pos = np.full(n, IC_BLOCK)
+        self._renderers: list | None = None
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
         n = self.num_envs
-        pinned = self._parse_batched_options(options)
-        if seed is not None:
-            self._rngs = [seeding.np_random(int(seed) + i)[0] for i in range(n)]
-            self._ic_pos[:] = IC_BLOCK
-        elif self._rngs is None:
+        options = dict(options) if options is not None else None
+        mask = self._reset_mask(options)
+        seeds = self._seeds(seed)
+        if self._rngs is None:
             self._rngs = [seeding.np_random(None)[0] for _ in range(n)]
-        ic = self._draw(np.arange(n))  # (n, 4) in OPTION_KEYS order
-        for j, key in enumerate(OPTION_KEYS):
-            if key in pinned:
-                ic[:, j] = pinned[key]
-        self._start(np.ones(n, dtype=bool), ic)
-        self._prev_done[:] = False
+        for i in np.flatnonzero(mask).tolist():
+            if seeds[i] is not None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+                self._ic_pos[i] = IC_BLOCK
+        self._obs = self._obs.copy()  # the last returned observations stay the caller's
+        info = self._start(mask, self._pinned(options))
+        self._prev_done[mask] = False
         self._reset_called = True
-        return self._observe(np.arange(n)), self._ic_info(ic, np.ones(n, dtype=bool))
+        return self._observe(mask), info
 
-    def _parse_batched_options(self, options: dict[str, Any] | None) -> dict[str, np.ndarray]:
-        if options is None:
-            return {}
-        if not isinstance(options, dict):
-            raise TypeError(f"options must be a dict, got {type(options).__name__}")
-        parse_options({k: 0.0 for k in options}, self._limits)  # rejects unknown keys
-        out = {}
-        for key, value in options.items():
-            arr = np.asarray(value)
-            if arr.ndim == 0:
-                arr = np.full(self.num_envs, arr)
-            if arr.shape != (self.num_envs,):
-                raise ValueError(f"reset option {key!r} must be a scalar or have shape "
-                                 f"({self.num_envs},), got {arr.shape}")
-            out[key] = np.array([parse_options({key: v}, self._limits)[key] for v in arr.tolist()])
-        return out
-
-    def _draw(self, idx: np.ndarray) -> np.ndarray:
-        """Initial conditions (k, 4) for sub-envs ``idx``, as the single env draws them."""
-        pos = self._ic_pos
-        for i in idx[pos[idx] == IC_BLOCK].tolist():
-            self._ic_blocks[i] = self._rngs[i].random((IC_BLOCK, 4))
-            pos[i] = 0
-        r = self._ic_blocks[idx, pos[idx]]
-        pos[idx] += 1
-        return scale_uniforms(r, self._ranges)
-
-    def _start(self, mask: np.ndarray, ic: np.ndarray) -> None:
-        x = np.zeros((8, int(mask.sum())))
-        x[0], x[1], x[2], x[5] = ic[:, 1], ic[:, 3], ic[:, 0], -ic[:, 2]
-        self._x[:, mask] = x
-        self._steps[mask] = 0
-        self._violations[mask] = 0
-
-    def _ic_info(self, ic: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
-        info: dict[str, Any] = {}
-        for j, key in enumerate(OPTION_KEYS):
-            full = np.zeros(self.num_envs)
-            full[mask] = ic[:, j]
-            info[key], info["_" + key] = full, mask.copy()
-        return info
-
-    def _observe(self, idx: np.ndarray) -> np.ndarray:
-        std = self.config.obs_noise_std
-        if std == 0.0:
-            return self._x.T.astype(np.float32)
-        obs = self._x.T.copy()
-        for i in idx.tolist():  # per-env generators keep parity with the single env
-            noisy = obs[i] + std * self._rngs[i].standard_normal(8)
-            obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
-        return obs.astype(np.float32)
-
-    # ---------------------------------------------------------------- physics
-    def _physics_numpy(self, actions: Any) -> tuple:
-        """Plant step, catch test, eq. 15 and failure checks, reward, in numpy."""
-        n, c = self.num_envs, self.config
-        u = np.clip(parse_action(actions, (n, 3)).T, -1.0, 1.0)
-        u *= self._u_scale
-        u += self._u_off
-        x = self._x
-        if c.dynamics == "linear":
-            x_new = linear_step(x, u, c.dt, c.gravity)
-            dist, hit, s_hit = segment_approach(x[0:3], x_new[0:3], c.catch_radius)
-            t_hit = s_hit * c.dt
-            vx, vy, vz = x[3:6]
-            speed = np.sqrt(vx * vx + vy * vy + vz * vz) if hit.any() else np.zeros(n)
-        else:
-            x_new, dist, hit, t_hit, speed = nonlinear_step(x, u, c.dt, c.plant_substeps,
-                                                            c.catch_radius)
-        ax = np.abs(x_new)
-        violation = (ax[self._cons_rows] > self._cons_lim).any(axis=0)
-        out = (ax > self._bound).any(axis=0)
-        sq = np.square(x_new[0:6])
-        reward = np.sqrt(sq[0] + sq[1] + sq[2])
-        reward += c.velocity_cost * np.sqrt(sq[3] + sq[4] + sq[5])
-        reward *= -c.dt
-        if hit.any():
-            reward[hit] += c.catch_bonus
-        failed = out & ~hit
-        if failed.any():
-            reward[failed] -= c.failure_penalty
-        return x_new, dist, hit, t_hit, speed, violation, out, reward
-
-    def _physics_kernel(self, actions: Any) -> tuple:
-        """The same as :meth:`_physics_numpy` for the linear plant, in one numba loop."""
+    def _seeds(self, seed: Any) -> list[int | None]:
+        """Per-sub-env seeds as gymnasium's vector envs take them: None, s (s + i) or a list."""
         n = self.num_envs
-        a = actions if isinstance(actions, np.ndarray) and actions.dtype in (np.float32, np.float64) \
-            else parse_action(actions, (n, 3))
-        if a.shape != (n, 3):
-            raise ValueError(f"action must have shape {(n, 3)}, got {a.shape}")
-        x_new = np.empty((8, n))
-        self._obs_out = obs = np.empty((n, 8), dtype=np.float32)
-        dist, t_hit, speed, reward = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-        hit, violation, out = np.empty(n, bool), np.empty(n, bool), np.empty(n, bool)
-        if not self._kernel(self._x, a, self._off_flat, self._scale_flat, self._kernel_params, x_new,
-                            obs, dist, hit, t_hit, speed, violation, out, reward):
-            raise ValueError("action must be finite")
-        return x_new, dist, hit, t_hit, speed, violation, out, reward
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != n:
+                raise ValueError(f"a list of seeds must have num_envs={n} entries, got {len(seed)}")
+            seeds = list(seed)
+        else:
+            seeds = [seed + i if isinstance(seed, (int, np.integer)) else seed for i in range(n)]
+        for s in seeds:
+            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                raise TypeError(f"seeds must be ints or None, got {s!r}")
+        return [None if s is None else int(s) for s in seeds]
 
-    def _reset_with_kernel(self, done: np.ndarray, reward: np.ndarray, terminated: np.ndarray,
-                           truncated: np.ndarray, info: dict[str, Any]) -> None:
-        """:meth:`_draw` + :meth:`_start` + :meth:`_ic_info` for the kernel path, in one loop."""
+    def _reset_mask(self, options: dict[str, Any] | None) -> np.ndarray:
+        if options is None or "reset_mask" not in options:
+            return np.ones(self.num_envs, dtype=bool)
+        mask = options.pop("reset_mask")
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_:
+            raise TypeError("options['reset_mask'] must be a numpy bool array")
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"options['reset_mask'] must have shape ({self.num_envs},), "
+                             f"got {mask.shape}")
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must select at least one sub-env")
+        return mask.copy()
+
+    def _pinned(self, options: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Reset options as values (n, 4) and a mask (n, 4) in ``OPTION_KEYS`` order."""
+        n = self.num_envs
+        values, pin = np.zeros((n, 4)), np.zeros((n, 4), dtype=bool)
+        for key, value in parse_options(options, self._limits).items():
+            arr = np.asarray(value, dtype=object)
+            if arr.ndim == 0:
+                arr = np.full(n, value, dtype=object)
+            if arr.shape != (n,):
+                raise ValueError(f"reset option {key!r} must be a scalar or have shape ({n},), "
+                                 f"got {arr.shape}")
+            j = OPTION_KEYS.index(key)
+            values[:, j] = [option_value(key, v, self._limits) for v in arr.tolist()]
+            pin[:, j] = True
+        return values, pin
+
+    def _start(self, mask: np.ndarray, pinned: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+        """Start the sub-envs in ``mask`` from their next uniforms (the one start-state path).
+
+        Returns the reset info: the initial conditions with ``_key`` masks.
+        """
         pos = self._ic_pos
-        for i in np.flatnonzero(done & (pos == IC_BLOCK)).tolist():
+        for i in np.flatnonzero(mask & (pos == IC_BLOCK)).tolist():
             self._ic_blocks[i] = self._rngs[i].random((IC_BLOCK, 4))
             pos[i] = 0
         ic = np.zeros((4, self.num_envs))
-        self._reset_kernel(done, self._ic_blocks, pos, self._ranges, self._x, self._obs_out,
-                               self._steps, self._violations, reward, terminated, truncated, ic)
+        self._loops.reset(mask, self._ic_blocks, pos, self._ranges, pinned[0], pinned[1],
+                          self._x, self._obs, ic, self._steps, self._violations)
+        info: dict[str, Any] = {}
         for j, key in enumerate(OPTION_KEYS):
-            info[key], info["_" + key] = ic[j], done.copy()
+            info[key], info["_" + key] = ic[j], mask.copy()
+        if self.render_mode is not None:
+            self._ic[:, mask] = ic[:, mask]
+            if self._renderers is not None:
+                for i in np.flatnonzero(mask).tolist():
+                    self._renderers[i].reset(self._x[:, i].tolist())
+        return info
+
+    def _observe(self, idx_mask: np.ndarray) -> np.ndarray:
+        std = self.config.obs_noise_std
+        if std == 0.0:
+            return self._obs
+        obs = self._x.T.copy()
+        for i in np.flatnonzero(idx_mask).tolist():  # per-env generators: parity with single envs
+            noisy = obs[i] + std * self._rngs[i].standard_normal(8)
+            obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
+        self._obs[idx_mask] = obs[idx_mask]
+        return self._obs.copy()
 
     # ------------------------------------------------------------------- step
+    def _parse_actions(self, actions: Any) -> np.ndarray:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"actions must be a numeric array of shape ({self.num_envs}, 3): "
+                             f"{exc}") from None
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {a.shape}")
+        return a
+
+    def _physics(self, a: np.ndarray, live: np.ndarray) -> dict[str, np.ndarray]:
+        """Step the live sub-envs into the spare state buffer; raise before any state changes.
+
+        Sub-envs that are not live (NEXT_STEP's restarts) keep no state here: the
+        caller restarts them.
+        """
+        n = self.num_envs
+        fo, bo = np.zeros((len(FLOAT_ROWS), n)), np.zeros((len(BOOL_ROWS), n), dtype=bool)
+        obs = np.empty((n, 8), dtype=np.float32)
+        bad = self._loops.step(self._prec, self._x, a, live, self._steps, self._violations,
+                               self.max_episode_steps, self._x_next, obs, fo, bo)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite; sub-env {bad} got {a[bad]}")
+        self._x, self._x_next = self._x_next, self._x
+        self._obs = obs
+        o = dict(zip(FLOAT_ROWS, fo))
+        o.update(zip(BOOL_ROWS, bo))
+        o["constraint_violations"] = np.where(live, self._violations, 0)
+        return o
+
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, Any]]:
         if not self._reset_called:
             raise RuntimeError("call reset() before step()")
-        n, c = self.num_envs, self.config
-        t_prev = self._steps * c.dt
-        if self._kernel is not None:
-            x_new, dist, hit, t_hit, speed, violation, out, reward = self._physics_kernel(actions)
-        else:
-            x_new, dist, hit, t_hit, speed, violation, out, reward = self._physics_numpy(actions)
-        self._x = x_new
-        self._steps += 1
-        self._violations += violation
-        failed = out & ~hit
-        any_hit = hit.any()
-        terminated = hit | failed
-        truncated = self._steps >= self.max_episode_steps
-        done = self._prev_done
-        any_done = done.any()
-        live = ~done
+        a = self._parse_actions(actions)
+        restarted = self._prev_done
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and restarted.any():
+            raise RuntimeError(f"sub-envs {np.flatnonzero(restarted).tolist()} have ended; with "
+                               "autoreset_mode DISABLED reset them first with "
+                               "reset(options={'reset_mask': mask})")
+        live = ~restarted if mode == AutoresetMode.NEXT_STEP else np.ones(self.num_envs, dtype=bool)
+        o = self._physics(a, live)
+        terminated, truncated = o["terminated"], o["truncated"]
         info: dict[str, Any] = {}
-        for key, val in (("is_success", hit), ("distance", dist),
-                         ("constraint_violation", violation),
-                         ("constraint_violations", self._violations.copy()),
-                         ("out_of_bounds", out)):
-            if any_done:
-                val[done] = 0  # fresh arrays, zeroed in place where the sub-env resets
-            info[key], info["_" + key] = val, live.copy()
-        caught = hit & live
-        if any_hit:
-            info["catch_speed"] = np.where(caught, speed, 0.0)
-            info["catch_time"] = np.where(caught, t_prev + t_hit, 0.0)
-        else:
-            info["catch_speed"], info["catch_time"] = np.zeros(n), np.zeros(n)
-        info["_catch_speed"], info["_catch_time"] = caught, caught.copy()
+        for key in _STEP_KEYS:
+            info[key], info["_" + key] = o[key], live.copy()
+        info["contact_speed"], info["_contact_speed"] = o["contact_speed"], o["contact"]
+        for key in ("catch_speed", "catch_time"):
+            info[key], info["_" + key] = o[key], o["is_success"].copy()
+        ended, observe = terminated | truncated, live
+        if mode == AutoresetMode.NEXT_STEP and restarted.any():
+            info.update(self._start(restarted, self._pinned(None)))
+            observe = np.ones_like(live)
+        elif mode == AutoresetMode.SAME_STEP and ended.any():
+            restarted, observe = ended, ended
+            info = self._same_step_reset(info, self._observe(live), ended)
+            ended = np.zeros_like(ended)
+        self._prev_done = ended
+        if self._renderers is not None:
+            for i in np.flatnonzero(live & ~restarted).tolist():
+                self._renderers[i].append(self._x[:, i].tolist(), self._steps[i] * self.config.dt)
+        return self._observe(observe), o["reward"], terminated, truncated, info
 
-        if any_done and self._kernel is not None:
-            self._reset_with_kernel(done, reward, terminated, truncated, info)
-        elif any_done:
-            idx = np.flatnonzero(done)
-            ic = self._draw(idx)
-            self._start(done, ic)
-            reward[done] = 0.0
-            terminated[done] = False
-            truncated[done] = False
-            info.update(self._ic_info(ic, done))
-        self._prev_done = terminated | truncated
-        if self._kernel is not None and c.obs_noise_std == 0.0:
-            obs = self._obs_out  # written by the kernels
-        else:
-            obs = self._observe(np.arange(n))
-        return obs, reward, terminated, truncated, info
+    def _same_step_reset(self, info: dict[str, Any], obs: np.ndarray,
+                         ended: np.ndarray) -> dict[str, Any]:
+        """SAME_STEP: move the ended sub-envs' step info to ``final_info``, then restart them."""
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(ended).tolist():
+            final_obs[i] = obs[i].copy()
+        final_info: dict[str, Any] = {}
+        keys = [k for k in info if not k.startswith("_")]
+        for key in keys:
+            mask = info["_" + key]
+            final_info[key], final_info["_" + key] = info[key].copy(), mask & ended
+            info["_" + key] = mask & ~ended
+        info.update(self._start(ended, self._pinned(None)))
+        info.update({"final_obs": final_obs, "_final_obs": ended.copy(),
+                     "final_info": final_info, "_final_info": ended.copy()})
+        return info
+
+    # ----------------------------------------------------------------- render
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """The sub-envs' frames, one (480, 480, 3) uint8 array each (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            return None
+        if self._renderers is None:
+            from .rendering import Renderer
+
+            self._renderers = [Renderer(self.config) for _ in range(self.num_envs)]
+            for i, r in enumerate(self._renderers):
+                r.reset(self._x[:, i].tolist())
+        return tuple(r.render(dict(zip(OPTION_KEYS, self._ic[:, i].tolist())),
+                              self._steps[i] * self.config.dt)
+                     for i, r in enumerate(self._renderers))
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderers is not None:
+            for r in self._renderers:
+                r.close()
+            self._renderers = None

@@ -2,10 +2,11 @@
 
     python -m benchmarks.env_speed [--steps 20000] [--num-envs 4096]
 
-Prints the single env's time per step as a ratio to ``CartPole-v1`` (goal <= 1.0) and
-the vector env's env-steps/s at ``--num-envs`` (with the numba kernel where installed, and
-with numpy) as a ratio to gymnasium's own vectorized CartPole (goal >= 1.0). Both are
-created through ``gym.make``/``make_vec``, so the same wrappers are in the loop.
+Prints the single env's time per step as a ratio to ``CartPole-v1`` (goals: linear <= 1.0,
+nonlinear <= 2.0) and the vector env's env-steps/s at ``--num-envs`` (compiled loops, and
+the same loops interpreted with ``use_numba=False``) as a ratio to gymnasium's own
+vectorized CartPole (goals: linear >= 1.0, nonlinear >= 0.5). Both are created through
+``gym.make``/``make_vec``, so the same wrappers are in the loop.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import ballcatch_env  # noqa: F401
-from ballcatch_env import fast_step
+from ballcatch_env import kernels
 
 
 def single_step_seconds(env_id: str, steps: int, actions: list, repeats: int = 3, **kw) -> float:
@@ -62,21 +63,22 @@ def main(argv: list[str] | None = None) -> None:
     t_cart = single_step_seconds("CartPole-v1", args.steps, cart)
     print(f"single env, us/step (best of 3, {args.steps} steps, gym.make wrappers included)")
     print(f"  CartPole-v1 (reference)   {t_cart * 1e6:8.2f}")
-    for dyn in ("linear", "nonlinear"):
-        t = single_step_seconds("BallCatch-v0", args.steps // (1 if dyn == "linear" else 4), box,
-                                dynamics=dyn)
+    for dyn, goal in (("linear", "<= 1.0"), ("nonlinear", "<= 2.0")):
+        t = single_step_seconds("BallCatch-v0", args.steps, box, dynamics=dyn)
         print(f"  BallCatch-v0 {dyn:<9}    {t * 1e6:8.2f}   ratio to CartPole {t / t_cart:5.2f}"
-              + ("   (goal <= 1.0)" if dyn == "linear" else ""))
+              f"   (goal {goal})")
     v_cart = vector_steps_per_second("CartPole-v1", args.num_envs, args.vector_steps)
     print(f"vector env, env-steps/s at {args.num_envs} envs (best of 3)")
     print(f"  CartPole-v1 vector (reference) {v_cart:12.3e}")
-    variants = [("linear", fast_step.AVAILABLE), ("linear", False), ("nonlinear", False)]
+    goals = {"linear": "   (goal >= 1.0)", "nonlinear": "   (goal >= 0.5)"}
+    variants = [(dyn, numba) for numba in (kernels.AVAILABLE, False) for dyn in ("linear", "nonlinear")]
     for dyn, numba in variants:
-        v = vector_steps_per_second("BallCatch-v0", args.num_envs, args.vector_steps, dynamics=dyn,
+        steps = args.vector_steps if numba else max(2, args.vector_steps // 50)
+        v = vector_steps_per_second("BallCatch-v0", args.num_envs, steps, dynamics=dyn,
                                     use_numba=numba)
-        name = f"{dyn}, {'numba' if numba else 'numpy'}"
-        print(f"  BallCatch-v0 {name:<16}   {v:12.3e}   ratio to CartPole {v / v_cart:5.2f}"
-              + ("   (goal >= 1.0)" if dyn == "linear" and numba == fast_step.AVAILABLE else ""))
+        name = f"{dyn}, {'compiled' if numba else 'interpreted'}"
+        print(f"  BallCatch-v0 {name:<22}   {v:12.3e}   ratio to CartPole {v / v_cart:5.2f}"
+              + (goals[dyn] if numba else ""))
 
 
 if __name__ == "__main__":

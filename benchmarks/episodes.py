@@ -125,7 +125,7 @@ def warm_up(configs: list[tuple[str, str, str]]) -> dict[str, Any]:
         if key in _CONTROLLERS:
             continue
         try:
-            model = BallCatchVectorEnv(num_envs=1, dynamics=dynamics, use_numba=False,
+            model = BallCatchVectorEnv(num_envs=1, dynamics=dynamics,
                                        **json.loads(env_kwargs)).model
             _CONTROLLERS[key] = build_controller(spec, model, dynamics)
         except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
@@ -253,7 +253,7 @@ def _run_batch(chunk: Chunk, env_kwargs: dict[str, Any], episodes: list) -> list
     n = len(episodes)
     # numpy, not the numba kernels: at <= ~64 envs x 30 steps per chunk they would save
     # ~1.5 ms per chunk but cost ~0.4 s per process to import and load (same results).
-    env = BallCatchVectorEnv(num_envs=n, dynamics=chunk.dynamics, use_numba=False, **env_kwargs)
+    env = BallCatchVectorEnv(num_envs=n, dynamics=chunk.dynamics, **env_kwargs)
     caller = PolicyCaller(_controller(chunk, env.model))
     cells = np.array([ep[0][1:] for ep in episodes])  # (n, 3): p_z0, p_x0, v_bz
     obs, info = env.reset(seed=episodes[0][3],

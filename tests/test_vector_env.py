@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import ballcatch_env  # noqa: F401  (registers the env)
-from ballcatch_env import BallCatchVectorEnv, fast_step
+from ballcatch_env import BallCatchVectorEnv, kernels
 
 
 def _compare_infos(ref, got, keys):
@@ -23,7 +23,7 @@ def _compare_infos(ref, got, keys):
 @pytest.mark.parametrize("kwargs", [{}, {"dynamics": "nonlinear"}, {"obs_noise_std": 0.05},
                                     {"constraints": "paper", "p_x0_range": (-0.3, 0.3),
                                      "p_z0_range": (-0.3, 0.3), "v_bz_range": (-1.0, 1.0)}])
-@pytest.mark.parametrize("use_numba", [False, True] if fast_step.AVAILABLE else [False])
+@pytest.mark.parametrize("use_numba", [False, True] if kernels.AVAILABLE else [False])
 def test_vector_equals_single_envs(kwargs, use_numba):
     n = 6
     ref = gym.make_vec("BallCatch-v0", num_envs=n, vectorization_mode="sync", **kwargs)
@@ -86,7 +86,7 @@ def test_batched_reset_options_pin_each_env():
     (lambda v: v.reset(options={"bogus": 1.0}), ValueError),
     (lambda v: v.reset(options={"p_x0": [1.0, 2.0]}), ValueError),
 ])
-@pytest.mark.parametrize("use_numba", [False, True] if fast_step.AVAILABLE else [False])
+@pytest.mark.parametrize("use_numba", [False, True] if kernels.AVAILABLE else [False])
 def test_vector_bad_input(call, exc, use_numba):
     vec = BallCatchVectorEnv(num_envs=3, use_numba=use_numba)
     vec.reset(seed=0)

@@ -1,0 +1,179 @@
+"""Batch loops of the vector env over the one definition of the rules, interpreted or compiled.
+
+:func:`step_batch` runs :func:`.dynamics.transition` (plant and rules) for every live
+sub-env; :func:`reset_batch` starts the done ones from their uniforms with
+:func:`.rules.draw_initial` and :func:`.rules.initial_state`. ``loops(compiled=True)``
+hands out numba-compiled versions of these loops and of ``transition`` (the single env's
+nonlinear step): numba compiles the same plain-Python rule functions, registered with
+``register_jitable``, without fast-math (no reassociation, no fused multiply-add), so
+compiled and interpreted results agree to the bit, up to the last ulp of sin and cos.
+
+numba is imported only when a compiled loop is first asked for. Compiled code is cached
+on disk; as numba's cache watches only the file of the compiled function, the loops'
+cache is invalidated here whenever any of the rule files changes.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import logging
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from . import dynamics, rules
+from .dynamics import transition
+from .rules import RuleParams, draw_initial, initial_state
+
+__all__ = ["AVAILABLE", "loops", "step_batch", "reset_batch", "params_record", "FLOAT_ROWS",
+           "BOOL_ROWS"]
+
+logger = logging.getLogger(__name__)
+
+AVAILABLE = importlib.util.find_spec("numba") is not None
+_JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.eq15_cost,
+            rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration,
+            dynamics.thrust_acceleration_sc,
+            dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition)
+_FIELD_TYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_}
+_PARAM_DTYPE = np.dtype([(name, _FIELD_TYPES[getattr(t, "__forward_arg__", t)])
+                         for name, t in RuleParams.__annotations__.items()])
+
+
+def params_record(p: RuleParams) -> np.ndarray:
+    """``p`` as a one-element structured array: the compiled loops' named parameters."""
+    return np.array([tuple(p)], dtype=_PARAM_DTYPE)
+
+
+#: Rows of the float and the bool outputs of :func:`step_batch`.
+FLOAT_ROWS = ("distance", "catch_time", "contact_speed", "catch_speed", "cost", "reward")
+BOOL_ROWS = ("contact", "is_success", "collision", "constraint_violation", "out_of_bounds",
+             "terminated", "truncated")
+
+
+def step_batch(p, x, a, live, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
+    """:func:`.dynamics.transition` for every sub-env i with ``live[i]``; x (8, n), a (n, 3).
+
+    Writes the new state into ``x_new`` (8, n) and ``obs`` (n, 8) float32 and the outputs
+    into ``fo`` (6, n) float and ``bo`` (7, n) bool, rows as ``FLOAT_ROWS`` and
+    ``BOOL_ROWS``; counts the step and its eq. 15 violation in ``steps`` and
+    ``violations``. Returns the index of the first live sub-env with a non-finite action
+    (nothing is written then), or -1. Sub-envs that are not live are left untouched.
+    """
+    for i in range(x.shape[1]):
+        if live[i] and not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1]) and np.isfinite(a[i, 2])):
+            return i
+    dt = p.dt
+    for i in range(x.shape[1]):
+        if not live[i]:
+            continue
+        r = transition(p, x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
+                       a[i, 0], a[i, 1], a[i, 2])
+        x_new[0, i], x_new[1, i], x_new[2, i], x_new[3, i] = r[0], r[1], r[2], r[3]
+        x_new[4, i], x_new[5, i], x_new[6, i], x_new[7, i] = r[4], r[5], r[6], r[7]
+        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
+        obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
+        success = r[12]
+        fo[0, i], bo[0, i], fo[2, i], bo[1, i], bo[2, i] = r[8], r[9], r[11], success, r[13]
+        if success:
+            fo[1, i] = steps[i] * dt + r[10]
+            fo[3, i] = r[11]
+        bo[3, i], fo[4, i], bo[4, i], fo[5, i] = r[14], r[15], r[16], r[18]
+        bo[5, i] = success or r[17]
+        steps[i] += 1
+        violations[i] += r[14]
+        bo[6, i] = steps[i] >= max_steps
+    return -1
+
+
+def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, steps,
+                violations):  # pragma: no cover
+    """Start every sub-env i with ``done[i]`` from its next block of uniforms.
+
+    ``blocks`` (n, IC_BLOCK, 4) with read positions ``pos`` (refilled beforehand where a
+    block is used up); ``pinned`` (n, 4) values replace the drawn ones where ``pin_mask``
+    (n, 4). Writes x (8, n), obs (n, 8) and the initial conditions ``ic_out`` (4, n) in
+    ``OPTION_KEYS`` order, and zeroes the sub-env's ``steps`` and ``violations``.
+    """
+    for i in range(done.shape[0]):
+        if not done[i]:
+            continue
+        steps[i] = 0
+        violations[i] = 0
+        k = pos[i]
+        pos[i] = k + 1
+        ic = draw_initial(ranges, blocks[i, k, 0], blocks[i, k, 1], blocks[i, k, 2], blocks[i, k, 3])
+        ic_out[0, i] = pinned[i, 0] if pin_mask[i, 0] else ic[0]
+        ic_out[1, i] = pinned[i, 1] if pin_mask[i, 1] else ic[1]
+        ic_out[2, i] = pinned[i, 2] if pin_mask[i, 2] else ic[2]
+        ic_out[3, i] = pinned[i, 3] if pin_mask[i, 3] else ic[3]
+        x0 = initial_state(ic_out[0, i], ic_out[1, i], ic_out[2, i], ic_out[3, i])
+        x[0, i], x[1, i], x[2, i], x[3, i] = x0[0], x0[1], x0[2], x0[3]
+        x[4, i], x[5, i], x[6, i], x[7, i] = x0[4], x0[5], x0[6], x0[7]
+        for j in range(8):
+            obs[i, j] = x[j, i]
+
+
+def _record_step(prec, x, a, live, steps, violations, max_steps, x_new, obs, fo,
+                 bo):  # pragma: no cover (compiled)
+    return step_batch(prec[0], x, a, live, steps, violations, max_steps, x_new, obs, fo, bo)
+
+
+def _record_transition(prec, px, py, pz, vx, vy, vz, th, ph, a0, a1, a2):  # pragma: no cover
+    return transition(prec[0], px, py, pz, vx, vy, vz, th, ph, a0, a1, a2)
+
+
+def _interpreted_step(prec, *args):
+    return step_batch(_as_params(prec), *args)
+
+
+def _interpreted_transition(prec, *args):
+    return transition(_as_params(prec), *args)
+
+
+def _as_params(prec: np.ndarray) -> RuleParams:
+    return RuleParams(*(v.item() for v in prec[0]))
+
+
+def _invalidate_stale_cache() -> None:
+    """Touch this file when a rule file changed since the cache was written (see module doc)."""
+    here = Path(__file__)
+    sources = [Path(rules.__file__), Path(dynamics.__file__), here]
+    digest = hashlib.sha256(b"".join(s.read_bytes() for s in sources)).hexdigest()
+    stamp = here.parent / "__pycache__" / "kernels.rules.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        os.utime(here)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # read-only install: numba then caches in its user-wide directory
+        logger.debug("could not stamp the kernel cache in %s", stamp.parent)
+
+
+@functools.cache
+def loops(compiled: bool = True) -> SimpleNamespace:
+    """The batch loops ``step(prec, ...)`` and ``reset``, and ``transition(prec, ...)``.
+
+    ``prec`` is :func:`params_record` of the rule parameters. With ``compiled=False`` (or
+    without numba) the same functions run interpreted: identical results, far slower.
+    """
+    if not compiled:
+        return SimpleNamespace(step=_interpreted_step, reset=reset_batch,
+                               transition=_interpreted_transition, compiled=False)
+    if not AVAILABLE:
+        raise ImportError("the compiled env loops need numba: pip install numba")
+    import numba
+    from numba.extending import register_jitable
+
+    _invalidate_stale_cache()
+    for fn in _JITABLE:
+        register_jitable(inline="always")(fn)
+    jit = numba.njit(cache=True, fastmath=False)
+    register_jitable(inline="always")(step_batch)
+    return SimpleNamespace(step=jit(_record_step), reset=jit(reset_batch),
+                           transition=jit(_record_transition), compiled=True)
