@@ -39,6 +39,7 @@ _JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rule
             rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration,
             dynamics.thrust_acceleration_sc,
             dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition)
+_LOOP_PARTS = ("first_bad_action", "step_one")
 _FIELD_TYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_}
 _PARAM_DTYPE = np.dtype([(name, _FIELD_TYPES[getattr(t, "__forward_arg__", t)])
                          for name, t in RuleParams.__annotations__.items()])
@@ -56,38 +57,49 @@ BOOL_ROWS = ("contact", "is_success", "collision", "constraint_violation", "out_
 
 
 def step_batch(p, x, a, live, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
-    """:func:`.dynamics.transition` for every sub-env i with ``live[i]``; x (8, n), a (n, 3).
+    """:func:`.dynamics.transition` for every sub-env i with ``live[i]``; x (n, 8), a (n, 3).
 
-    Writes the new state into ``x_new`` (8, n) and ``obs`` (n, 8) float32 and the outputs
-    into ``fo`` (6, n) float and ``bo`` (7, n) bool, rows as ``FLOAT_ROWS`` and
+    Writes the new state into ``x_new`` (n, 8) and ``obs`` (n, 8) float32 and the outputs
+    into ``fo`` (n, 6) float and ``bo`` (n, 7) bool, columns as ``FLOAT_ROWS`` and
     ``BOOL_ROWS``; counts the step and its eq. 15 violation in ``steps`` and
     ``violations``. Returns the index of the first live sub-env with a non-finite action
     (nothing is written then), or -1. Sub-envs that are not live are left untouched.
+    Everything is sub-env-major, so each sub-env reads and writes a few contiguous rows.
     """
-    for i in range(x.shape[1]):
+    bad = first_bad_action(a, live)
+    if bad < 0:
+        for i in range(x.shape[0]):
+            if live[i]:
+                step_one(p, x, a, i, steps, violations, max_steps, x_new, obs, fo, bo)
+    return bad
+
+
+def first_bad_action(a, live):  # pragma: no cover
+    """Index of the first live sub-env whose action is not finite, or -1."""
+    for i in range(a.shape[0]):
         if live[i] and not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1]) and np.isfinite(a[i, 2])):
             return i
-    dt = p.dt
-    for i in range(x.shape[1]):
-        if not live[i]:
-            continue
-        r = transition(p, x[0, i], x[1, i], x[2, i], x[3, i], x[4, i], x[5, i], x[6, i], x[7, i],
-                       a[i, 0], a[i, 1], a[i, 2])
-        x_new[0, i], x_new[1, i], x_new[2, i], x_new[3, i] = r[0], r[1], r[2], r[3]
-        x_new[4, i], x_new[5, i], x_new[6, i], x_new[7, i] = r[4], r[5], r[6], r[7]
-        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
-        obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
-        success = r[12]
-        fo[0, i], bo[0, i], fo[2, i], bo[1, i], bo[2, i] = r[8], r[9], r[11], success, r[13]
-        if success:
-            fo[1, i] = steps[i] * dt + r[10]
-            fo[3, i] = r[11]
-        bo[3, i], fo[4, i], bo[4, i], fo[5, i] = r[14], r[15], r[16], r[18]
-        bo[5, i] = success or r[17]
-        steps[i] += 1
-        violations[i] += r[14]
-        bo[6, i] = steps[i] >= max_steps
     return -1
+
+
+def step_one(p, x, a, i, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
+    """Sub-env i of :func:`step_batch`."""
+    r = transition(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
+                   a[i, 0], a[i, 1], a[i, 2])
+    x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3] = r[0], r[1], r[2], r[3]
+    x_new[i, 4], x_new[i, 5], x_new[i, 6], x_new[i, 7] = r[4], r[5], r[6], r[7]
+    obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
+    obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
+    success = r[12]
+    fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
+    if success:
+        fo[i, 1] = steps[i] * p.dt + r[10]
+        fo[i, 3] = r[11]
+    bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
+    bo[i, 5] = success or r[17]
+    steps[i] += 1
+    violations[i] += r[14]
+    bo[i, 6] = steps[i] >= max_steps
 
 
 def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, steps,
@@ -96,7 +108,7 @@ def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, ste
 
     ``blocks`` (n, IC_BLOCK, 4) with read positions ``pos`` (refilled beforehand where a
     block is used up); ``pinned`` (n, 4) values replace the drawn ones where ``pin_mask``
-    (n, 4). Writes x (8, n), obs (n, 8) and the initial conditions ``ic_out`` (4, n) in
+    (n, 4). Writes x (n, 8), obs (n, 8) and the initial conditions ``ic_out`` (n, 4) in
     ``OPTION_KEYS`` order, and zeroes the sub-env's ``steps`` and ``violations``.
     """
     for i in range(done.shape[0]):
@@ -107,28 +119,19 @@ def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, ste
         k = pos[i]
         pos[i] = k + 1
         ic = draw_initial(ranges, blocks[i, k, 0], blocks[i, k, 1], blocks[i, k, 2], blocks[i, k, 3])
-        ic_out[0, i] = pinned[i, 0] if pin_mask[i, 0] else ic[0]
-        ic_out[1, i] = pinned[i, 1] if pin_mask[i, 1] else ic[1]
-        ic_out[2, i] = pinned[i, 2] if pin_mask[i, 2] else ic[2]
-        ic_out[3, i] = pinned[i, 3] if pin_mask[i, 3] else ic[3]
-        x0 = initial_state(ic_out[0, i], ic_out[1, i], ic_out[2, i], ic_out[3, i])
-        x[0, i], x[1, i], x[2, i], x[3, i] = x0[0], x0[1], x0[2], x0[3]
-        x[4, i], x[5, i], x[6, i], x[7, i] = x0[4], x0[5], x0[6], x0[7]
+        ic_out[i, 0] = pinned[i, 0] if pin_mask[i, 0] else ic[0]
+        ic_out[i, 1] = pinned[i, 1] if pin_mask[i, 1] else ic[1]
+        ic_out[i, 2] = pinned[i, 2] if pin_mask[i, 2] else ic[2]
+        ic_out[i, 3] = pinned[i, 3] if pin_mask[i, 3] else ic[3]
+        x0 = initial_state(ic_out[i, 0], ic_out[i, 1], ic_out[i, 2], ic_out[i, 3])
+        x[i, 0], x[i, 1], x[i, 2], x[i, 3] = x0[0], x0[1], x0[2], x0[3]
+        x[i, 4], x[i, 5], x[i, 6], x[i, 7] = x0[4], x0[5], x0[6], x0[7]
         for j in range(8):
-            obs[i, j] = x[j, i]
-
-
-def _record_step(prec, x, a, live, steps, violations, max_steps, x_new, obs, fo,
-                 bo):  # pragma: no cover (compiled)
-    return step_batch(prec[0], x, a, live, steps, violations, max_steps, x_new, obs, fo, bo)
+            obs[i, j] = x[i, j]
 
 
 def _record_transition(prec, px, py, pz, vx, vy, vz, th, ph, a0, a1, a2):  # pragma: no cover
     return transition(prec[0], px, py, pz, vx, vy, vz, th, ph, a0, a1, a2)
-
-
-def _interpreted_step(prec, *args):
-    return step_batch(_as_params(prec), *args)
 
 
 def _interpreted_transition(prec, *args):
@@ -157,13 +160,15 @@ def _invalidate_stale_cache() -> None:
 
 @functools.cache
 def loops(compiled: bool = True) -> SimpleNamespace:
-    """The batch loops ``step(prec, ...)`` and ``reset``, and ``transition(prec, ...)``.
+    """The batch loops ``step(params, ...)`` and ``reset``, and ``transition(prec, ...)``.
 
-    ``prec`` is :func:`params_record` of the rule parameters. With ``compiled=False`` (or
-    without numba) the same functions run interpreted: identical results, far slower.
+    ``step`` takes the :class:`.rules.RuleParams` (unpacked once per call, so the loop
+    keeps them in registers); ``transition``, called once per single-env step, takes
+    :func:`params_record` of them (cheaper to pass). With ``compiled=False`` (or without
+    numba) the same functions run interpreted: identical results, far slower.
     """
     if not compiled:
-        return SimpleNamespace(step=_interpreted_step, reset=reset_batch,
+        return SimpleNamespace(step=step_batch, reset=reset_batch,
                                transition=_interpreted_transition, compiled=False)
     if not AVAILABLE:
         raise ImportError("the compiled env loops need numba: pip install numba")
@@ -171,9 +176,8 @@ def loops(compiled: bool = True) -> SimpleNamespace:
     from numba.extending import register_jitable
 
     _invalidate_stale_cache()
-    for fn in _JITABLE:
+    for fn in _JITABLE + tuple(globals()[name] for name in _LOOP_PARTS):
         register_jitable(inline="always")(fn)
     jit = numba.njit(cache=True, fastmath=False)
-    register_jitable(inline="always")(step_batch)
-    return SimpleNamespace(step=jit(_record_step), reset=jit(reset_batch),
-                           transition=jit(_record_transition), compiled=True)
+    return SimpleNamespace(step=jit(step_batch), reset=jit(reset_batch), transition=jit(_record_transition),
+                           compiled=True)

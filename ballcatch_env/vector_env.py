@@ -104,13 +104,14 @@ class BallCatchVectorEnv(VectorEnv):
         self._obs_high = self.single_observation_space.high.astype(np.float64)
         self._limits = option_limits(c)
         self._ranges = config_ranges(c)
-        self._loops = kernels.loops(kernels.AVAILABLE if use_numba is None else bool(use_numba))
-        self._prec = kernels.params_record(rule_params(c))
+        compiled = kernels.AVAILABLE if use_numba is None else bool(use_numba)
+        self._loops = kernels.loops(compiled)
+        self._params = rule_params(c)
         self._rngs: list[np.random.Generator] | None = None
-        self._x = np.zeros((8, n))  # component-first: one contiguous row per state
-        self._x_next = np.zeros((8, n))
+        self._x = np.zeros((n, 8))  # sub-env-major, as the batch loops read it
+        self._x_next = np.zeros((n, 8))
         self._obs = np.zeros((n, 8), dtype=np.float32)
-        self._ic = np.zeros((4, n))
+        self._ic = np.zeros((n, 4))
         self._steps = np.zeros(n, dtype=np.int64)
         self._violations = np.zeros(n, dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=bool)
@@ -192,24 +193,24 @@ class BallCatchVectorEnv(VectorEnv):
         for i in np.flatnonzero(mask & (pos == IC_BLOCK)).tolist():
             self._ic_blocks[i] = self._rngs[i].random((IC_BLOCK, 4))
             pos[i] = 0
-        ic = np.zeros((4, self.num_envs))
+        ic = np.zeros((self.num_envs, 4))
         self._loops.reset(mask, self._ic_blocks, pos, self._ranges, pinned[0], pinned[1],
                           self._x, self._obs, ic, self._steps, self._violations)
         info: dict[str, Any] = {}
         for j, key in enumerate(OPTION_KEYS):
-            info[key], info["_" + key] = ic[j], mask.copy()
+            info[key], info["_" + key] = ic[:, j], mask.copy()
         if self.render_mode is not None:
-            self._ic[:, mask] = ic[:, mask]
+            self._ic[mask] = ic[mask]
             if self._renderers is not None:
                 for i in np.flatnonzero(mask).tolist():
-                    self._renderers[i].reset(self._x[:, i].tolist())
+                    self._renderers[i].reset(self._x[i].tolist())
         return info
 
     def _observe(self, idx_mask: np.ndarray) -> np.ndarray:
         std = self.config.obs_noise_std
         if std == 0.0:
             return self._obs
-        obs = self._x.T.copy()
+        obs = self._x.copy()
         for i in np.flatnonzero(idx_mask).tolist():  # per-env generators: parity with single envs
             noisy = obs[i] + std * self._rngs[i].standard_normal(8)
             obs[i] = np.clip(noisy, self._obs_low, self._obs_high)
@@ -234,16 +235,16 @@ class BallCatchVectorEnv(VectorEnv):
         caller restarts them.
         """
         n = self.num_envs
-        fo, bo = np.zeros((len(FLOAT_ROWS), n)), np.zeros((len(BOOL_ROWS), n), dtype=bool)
+        fo, bo = np.zeros((n, len(FLOAT_ROWS))), np.zeros((n, len(BOOL_ROWS)), dtype=bool)
         obs = np.empty((n, 8), dtype=np.float32)
-        bad = self._loops.step(self._prec, self._x, a, live, self._steps, self._violations,
+        bad = self._loops.step(self._params, self._x, a, live, self._steps, self._violations,
                                self.max_episode_steps, self._x_next, obs, fo, bo)
         if bad >= 0:
             raise ValueError(f"actions must be finite; sub-env {bad} got {a[bad]}")
         self._x, self._x_next = self._x_next, self._x
         self._obs = obs
-        o = dict(zip(FLOAT_ROWS, fo))
-        o.update(zip(BOOL_ROWS, bo))
+        o = dict(zip(FLOAT_ROWS, fo.T))
+        o.update(zip(BOOL_ROWS, bo.T))
         o["constraint_violations"] = np.where(live, self._violations, 0)
         return o
 
@@ -260,7 +261,8 @@ class BallCatchVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask})")
         live = ~restarted if mode == AutoresetMode.NEXT_STEP else np.ones(self.num_envs, dtype=bool)
         o = self._physics(a, live)
-        terminated, truncated = o["terminated"], o["truncated"]
+        # Contiguous copies of what every caller reads; info keeps the column views.
+        terminated, truncated = o["terminated"].copy(), o["truncated"].copy()
         info: dict[str, Any] = {}
         for key in _STEP_KEYS:
             info[key], info["_" + key] = o[key], live.copy()
@@ -278,8 +280,8 @@ class BallCatchVectorEnv(VectorEnv):
         self._prev_done = ended
         if self._renderers is not None:
             for i in np.flatnonzero(live & ~restarted).tolist():
-                self._renderers[i].append(self._x[:, i].tolist(), self._steps[i] * self.config.dt)
-        return self._observe(observe), o["reward"], terminated, truncated, info
+                self._renderers[i].append(self._x[i].tolist(), self._steps[i] * self.config.dt)
+        return self._observe(observe), o["reward"].copy(), terminated, truncated, info
 
     def _same_step_reset(self, info: dict[str, Any], obs: np.ndarray,
                          ended: np.ndarray) -> dict[str, Any]:
@@ -308,8 +310,8 @@ class BallCatchVectorEnv(VectorEnv):
 
             self._renderers = [Renderer(self.config) for _ in range(self.num_envs)]
             for i, r in enumerate(self._renderers):
-                r.reset(self._x[:, i].tolist())
-        return tuple(r.render(dict(zip(OPTION_KEYS, self._ic[:, i].tolist())),
+                r.reset(self._x[i].tolist())
+        return tuple(r.render(dict(zip(OPTION_KEYS, self._ic[i].tolist())),
                               self._steps[i] * self.config.dt)
                      for i, r in enumerate(self._renderers))
 
