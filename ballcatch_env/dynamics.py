@@ -68,10 +68,11 @@ def nonlinear_plant(dt, substeps, radius, px, py, pz, vx, vy, vz, th, ph, f, wt,
     hh, h6 = 0.5 * h, h / 6.0
     dist_min, hit, t_hit, speed = math.inf, False, 0.0, 0.0
     # The angles move linearly within the step, so the sines and cosines at the RK4
-    # stages (every half sub-step) follow by rotating through hh * w: 8 trigonometric
-    # calls per step instead of 12 per sub-step (values equal to about 1e-16).
+    # stages (every half sub-step) follow by rotating through hh * w: 4 libm calls per
+    # step instead of 12 per sub-step (values equal to about 1e-16).
     st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-    sdt, cdt, sdp, cdp = math.sin(hh * wt), math.cos(hh * wt), math.sin(hh * wp), math.cos(hh * wp)
+    sdt, cdt = sin_cos_small(hh * wt)
+    sdp, cdp = sin_cos_small(hh * wp)
     for k in range(substeps):
         a1x, a1y, a1z = thrust_acceleration_sc(f, st, ct, sp, cp)
         st, ct, sp, cp = st * cdt + ct * sdt, ct * cdt - st * sdt, sp * cdp + cp * sdp, cp * cdp - sp * sdp
@@ -95,6 +96,16 @@ def nonlinear_plant(dt, substeps, radius, px, py, pz, vx, vy, vz, th, ph, f, wt,
         dist_min = dist if dist < dist_min else dist_min
         px, py, pz, vx, vy, vz, th, ph = nx, ny, nz, nvx, nvy, nvz, nth, nph
     return px, py, pz, vx, vy, vz, th, ph, dist_min, hit, t_hit, speed
+
+
+def sin_cos_small(x):
+    """(sin x, cos x): Taylor series for |x| < 0.1 (error < 1e-19 at the default 0.015 rad;
+    two libm calls saved per angle), libm beyond."""
+    if abs(x) >= 0.1:
+        return math.sin(x), math.cos(x)
+    x2 = x * x
+    return (x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)))),
+            1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0))))
 
 
 def transition(p: RuleParams, px, py, pz, vx, vy, vz, th, ph, a0, a1, a2):

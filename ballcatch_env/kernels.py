@@ -37,9 +37,8 @@ logger = logging.getLogger(__name__)
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.eq15_cost,
             rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration,
-            dynamics.thrust_acceleration_sc,
+            dynamics.thrust_acceleration_sc, dynamics.sin_cos_small,
             dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition)
-_LOOP_PARTS = ("first_bad_action", "step_one")
 _FIELD_TYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_}
 _PARAM_DTYPE = np.dtype([(name, _FIELD_TYPES[getattr(t, "__forward_arg__", t)])
                          for name, t in RuleParams.__annotations__.items()])
@@ -65,41 +64,33 @@ def step_batch(p, x, a, live, steps, violations, max_steps, x_new, obs, fo, bo):
     ``violations``. Returns the index of the first live sub-env with a non-finite action
     (nothing is written then), or -1. Sub-envs that are not live are left untouched.
     Everything is sub-env-major, so each sub-env reads and writes a few contiguous rows.
+    (One loop body on purpose: split into an inlined per-sub-env function it ran 3x slower.)
     """
-    bad = first_bad_action(a, live)
-    if bad < 0:
-        for i in range(x.shape[0]):
-            if live[i]:
-                step_one(p, x, a, i, steps, violations, max_steps, x_new, obs, fo, bo)
-    return bad
-
-
-def first_bad_action(a, live):  # pragma: no cover
-    """Index of the first live sub-env whose action is not finite, or -1."""
-    for i in range(a.shape[0]):
+    n = x.shape[0]
+    for i in range(n):
         if live[i] and not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1]) and np.isfinite(a[i, 2])):
             return i
+    dt = p.dt
+    for i in range(n):
+        if not live[i]:
+            continue
+        r = transition(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
+                       a[i, 0], a[i, 1], a[i, 2])
+        x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3] = r[0], r[1], r[2], r[3]
+        x_new[i, 4], x_new[i, 5], x_new[i, 6], x_new[i, 7] = r[4], r[5], r[6], r[7]
+        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
+        obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
+        success = r[12]
+        fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
+        if success:
+            fo[i, 1] = steps[i] * dt + r[10]
+            fo[i, 3] = r[11]
+        bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
+        bo[i, 5] = success or r[17]
+        steps[i] += 1
+        violations[i] += r[14]
+        bo[i, 6] = steps[i] >= max_steps
     return -1
-
-
-def step_one(p, x, a, i, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
-    """Sub-env i of :func:`step_batch`."""
-    r = transition(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
-                   a[i, 0], a[i, 1], a[i, 2])
-    x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3] = r[0], r[1], r[2], r[3]
-    x_new[i, 4], x_new[i, 5], x_new[i, 6], x_new[i, 7] = r[4], r[5], r[6], r[7]
-    obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
-    obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
-    success = r[12]
-    fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
-    if success:
-        fo[i, 1] = steps[i] * p.dt + r[10]
-        fo[i, 3] = r[11]
-    bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
-    bo[i, 5] = success or r[17]
-    steps[i] += 1
-    violations[i] += r[14]
-    bo[i, 6] = steps[i] >= max_steps
 
 
 def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, steps,
@@ -176,7 +167,7 @@ def loops(compiled: bool = True) -> SimpleNamespace:
     from numba.extending import register_jitable
 
     _invalidate_stale_cache()
-    for fn in _JITABLE + tuple(globals()[name] for name in _LOOP_PARTS):
+    for fn in _JITABLE:
         register_jitable(inline="always")(fn)
     jit = numba.njit(cache=True, fastmath=False)
     return SimpleNamespace(step=jit(step_batch), reset=jit(reset_batch), transition=jit(_record_transition),

@@ -119,6 +119,9 @@ class BallCatchVectorEnv(VectorEnv):
         self._ic_blocks = np.zeros((n, IC_BLOCK, 4))
         self._ic_pos = np.full(n, IC_BLOCK)
         self._renderers: list | None = None
+        self._all = np.ones(n, dtype=bool)  # never written: the "every sub-env" mask
+        self._all.setflags(write=False)
+        self._no_pins = self._pinned(None)
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None,
@@ -219,8 +222,12 @@ class BallCatchVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------- step
     def _parse_actions(self, actions: Any) -> np.ndarray:
+        if type(actions) is np.ndarray and actions.shape == (self.num_envs, 3) \
+                and actions.flags.c_contiguous and (actions.dtype == np.float64 or (
+                    actions.dtype == np.float32 and self._loops.compiled)):
+            return actions  # compiled, float32 is read exactly as float64 (numpy scalars are not)
         try:
-            a = np.asarray(actions, dtype=np.float64)
+            a = np.ascontiguousarray(actions, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"actions must be a numeric array of shape ({self.num_envs}, 3): "
                              f"{exc}") from None
@@ -245,7 +252,7 @@ class BallCatchVectorEnv(VectorEnv):
         self._obs = obs
         o = dict(zip(FLOAT_ROWS, fo.T))
         o.update(zip(BOOL_ROWS, bo.T))
-        o["constraint_violations"] = np.where(live, self._violations, 0)
+        o["constraint_violations"] = self._violations.copy()  # masked by live in info
         return o
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
@@ -259,7 +266,7 @@ class BallCatchVectorEnv(VectorEnv):
             raise RuntimeError(f"sub-envs {np.flatnonzero(restarted).tolist()} have ended; with "
                                "autoreset_mode DISABLED reset them first with "
                                "reset(options={'reset_mask': mask})")
-        live = ~restarted if mode == AutoresetMode.NEXT_STEP else np.ones(self.num_envs, dtype=bool)
+        live = ~restarted if mode == AutoresetMode.NEXT_STEP else self._all
         o = self._physics(a, live)
         # Contiguous copies of what every caller reads; info keeps the column views.
         terminated, truncated = o["terminated"].copy(), o["truncated"].copy()
@@ -271,8 +278,8 @@ class BallCatchVectorEnv(VectorEnv):
             info[key], info["_" + key] = o[key], o["is_success"].copy()
         ended, observe = terminated | truncated, live
         if mode == AutoresetMode.NEXT_STEP and restarted.any():
-            info.update(self._start(restarted, self._pinned(None)))
-            observe = np.ones_like(live)
+            info.update(self._start(restarted, self._no_pins))
+            observe = self._all
         elif mode == AutoresetMode.SAME_STEP and ended.any():
             restarted, observe = ended, ended
             info = self._same_step_reset(info, self._observe(live), ended)
@@ -295,7 +302,7 @@ class BallCatchVectorEnv(VectorEnv):
             mask = info["_" + key]
             final_info[key], final_info["_" + key] = info[key].copy(), mask & ended
             info["_" + key] = mask & ~ended
-        info.update(self._start(ended, self._pinned(None)))
+        info.update(self._start(ended, self._no_pins))
         info.update({"final_obs": final_obs, "_final_obs": ended.copy(),
                      "final_info": final_info, "_final_info": ended.copy()})
         return info
