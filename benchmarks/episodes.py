@@ -76,7 +76,7 @@ class Chunk:
 
 
 _CONTROLLERS: dict[tuple[str, str, str], Any] = {}
-# Terminal sets other processes computed (controllers.sets.cached_admissible_sets()),
+# Terminal sets other processes computed (controllers._set_cache.cached_admissible_sets()),
 # handed over before the next controller is built here.
 _SHARED_SETS: dict[str, Any] = {}
 _SHARED_LOCK = threading.Lock()
@@ -94,7 +94,7 @@ def _adopt_shared_sets() -> None:
         sets = dict(_SHARED_SETS)
         _SHARED_SETS.clear()
     if sets:
-        from controllers.sets import add_admissible_sets
+        from controllers._set_cache import add_admissible_sets
 
         add_admissible_sets(sets)
 
@@ -130,7 +130,7 @@ def warm_up(configs: list[tuple[str, str, str]]) -> dict[str, Any]:
             _CONTROLLERS[key] = build_controller(spec, model, dynamics)
         except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
             logger.debug("warm-up of %s (%s) failed: %s", spec, dynamics, exc)
-    sets = sys.modules.get("controllers.sets")
+    sets = sys.modules.get("controllers._set_cache")
     return sets.cached_admissible_sets() if sets is not None else {}
 
 

@@ -8,11 +8,19 @@ import numpy as np
 
 from ballcatch_env import LinearModel
 
-__all__ = ["Controller", "as_states"]
+__all__ = ["Controller", "as_states", "OBSERVATION_LIMIT"]
+
+#: Largest |x_i| a controller accepts (m, m/s, rad). The env ends an episode at 20 m or
+#: 40 m/s (its failure bounds); far beyond, K x and the QP data overflow (1e308 gave NaN
+#: actions), so larger observations are refused instead of answered.
+OBSERVATION_LIMIT = 1e6
 
 
 def as_states(observation: Any) -> tuple[np.ndarray, bool]:
-    """Validate observations: (8,) or (n, 8), finite. Returns (n, 8) float64 and whether batched."""
+    """Validate observations: (8,) or (n, 8), finite, |x_i| <= OBSERVATION_LIMIT.
+
+    Returns (n, 8) float64 and whether the input was batched.
+    """
     try:
         x = np.asarray(observation, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -20,8 +28,11 @@ def as_states(observation: Any) -> tuple[np.ndarray, bool]:
     batched = x.ndim == 2
     if x.shape[-1:] != (8,) or x.ndim not in (1, 2):
         raise ValueError(f"observation must have shape (8,) or (n, 8), got {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError("observation contains NaN or inf")
+    if not (np.abs(x) <= OBSERVATION_LIMIT).all():
+        if not np.isfinite(x).all():
+            raise ValueError("observation contains NaN or inf")
+        raise ValueError(f"observation has |x_i| = {np.abs(x).max():.3g} beyond OBSERVATION_LIMIT = "
+                         f"{OBSERVATION_LIMIT:g} (m, m/s, rad): far outside any state the env produces")
     return np.atleast_2d(x), batched
 
 
@@ -58,10 +69,17 @@ class Controller:
         ``state``, ``episode_start`` and ``deterministic`` are accepted for
         stable-baselines3 compatibility; the controllers are memoryless and
         deterministic. Returns ``(actions, state)``.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape, NaN or inf, or |x_i| > ``OBSERVATION_LIMIT`` (1e6).
         """
         states, batched = as_states(observation)
         u = self.control_batch(states)
         actions = np.clip(self.model.to_normalized(u), -1.0, 1.0).astype(np.float32)
+        if not np.isfinite(actions).all():  # never hand a NaN to the env
+            raise ValueError(f"{type(self).__name__} computed a non-finite action for a valid observation")
         return (actions if batched else actions[0]), state
 
     def reset(self) -> None:

@@ -11,6 +11,7 @@ import numpy as np
 
 from ballcatch_env import LinearModel
 
+from ._xf_shortcuts import terminal_set_is_flat, terminal_set_within
 from .base import Controller
 from .lqr import check_weights, dlqr
 from .mpc_qp import build_condensed_qp, soften
@@ -18,9 +19,19 @@ from .polytope import Polytope
 from .qp_solvers import BACKENDS, make_backend
 from .sets import TerminalSet, terminal_set
 
-__all__ = ["MPCController", "SolveInfo"]
+__all__ = ["MPCController", "SolveInfo", "MAX_HORIZON", "EAGER_XF_LPS"]
 
 logger = logging.getLogger(__name__)
+
+#: Longest horizon accepted. The condensed QP is dense in the 3N inputs with O(N^2)
+#: state rows: at N = 50 it builds in ~0.3 s and solves in 0.2-0.5 s, at N = 100 one
+#: solve takes ~6 s, and N = 1000 took 97 s and 6.8 GB to build.
+MAX_HORIZON = 50
+
+#: LPs the constructor spends on the LQR shortcut's X_f where X_f is no constraint
+#: (the paper's weights need 84 under the physical preset, R = 10 I needs 209). A slower
+#: loop (R = 1e5 I: ~10-30 s of LPs) defers X_f to the first solve.
+EAGER_XF_LPS = 256
 
 
 @dataclass(frozen=True)
@@ -69,7 +80,7 @@ class MPCController(Controller):
     model : LinearModel
         ``env.unwrapped.model``.
     horizon : int
-        N, 8 in the paper.
+        N, 8 in the paper; 1 <= N <= ``MAX_HORIZON`` (50).
     Q, R : array_like, optional
         Stage weights; the paper's eq. 13 by default.
     P : array_like, optional
@@ -93,6 +104,8 @@ class MPCController(Controller):
         189, 63 within eq. 15, with both weights at 1e4.)
     lqr_shortcut : bool
         Return K x without solving where x lies in X_f (valid only with the DARE P).
+        Where X_f is not also the terminal constraint and would take more than
+        ``EAGER_XF_LPS`` LPs, it is computed at the first solve, not at construction.
 
     Attributes
     ----------
@@ -121,6 +134,10 @@ class MPCController(Controller):
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if horizon > MAX_HORIZON:
+            raise ValueError(f"horizon must be <= MAX_HORIZON = {MAX_HORIZON}, got {horizon}: the condensed "
+                             f"QP grows as N^2 (one solve at N = 100 takes seconds)")
+        terminal = _check_terminal(terminal)
         if solver not in BACKENDS:
             raise ValueError(f"solver must be one of {BACKENDS}, got {solver!r}")
         for name, w in (("soft_weight", soft_weight), ("terminal_soft_weight", terminal_soft_weight)):
@@ -139,10 +156,11 @@ class MPCController(Controller):
                 raise ValueError(f"P must be a finite (8, 8) array, got shape {self.P.shape}")
             if not np.allclose(self.P, self.P.T) or np.linalg.eigvalsh(self.P).min() < -1e-12:
                 raise ValueError("P must be symmetric positive semidefinite")
-        wants_xf = terminal is True or (isinstance(terminal, str) and terminal == "auto")
-        xf = self._lqr_set() if (lqr_shortcut and P is None) or wants_xf else None
-        self._shortcut_set = xf if (lqr_shortcut and P is None) else None
-        self.terminal_set = self._choose_terminal(terminal, xf)
+        self._use_shortcut = bool(lqr_shortcut) and P is None
+        self._xf: TerminalSet | None = None  # X_f of the LQR loop, computed when first needed
+        self.terminal_set = self._choose_terminal(terminal)
+        if self._use_shortcut and self._xf is None:  # now if cheap (or cached), else at the first solve
+            self._xf = terminal_set_within(model, self.K, EAGER_XF_LPS)
         qp = build_condensed_qp(model, self.horizon, self.Q, self.R, self.P, self.terminal_set)
         self._qp = qp
         self._hard = make_backend(solver, qp)
@@ -151,21 +169,28 @@ class MPCController(Controller):
         self.last_info: list[SolveInfo] = []
 
     def _lqr_set(self) -> TerminalSet:
-        return terminal_set(self.model, self.K)
+        if self._xf is None:
+            self._xf = terminal_set(self.model, self.K)
+        return self._xf
 
-    @staticmethod
-    def _choose_terminal(terminal: Any, xf: TerminalSet | None) -> Polytope | None:
+    @property
+    def _shortcut_set(self) -> TerminalSet | None:
+        """X_f where the LQR shortcut applies (computed on first use), else None."""
+        return self._lqr_set() if self._use_shortcut else None
+
+    def _choose_terminal(self, terminal: Any) -> Polytope | None:
         if isinstance(terminal, Polytope):
-            if terminal.H.shape[1] != 8:
-                raise ValueError(f"terminal polytope must live in R^8, got dimension {terminal.H.shape[1]}")
             return terminal
         if terminal is False or terminal is None:
             return None
         if terminal is True:
-            return xf
-        if terminal == "auto":
-            return xf if xf.has_interior() else None
-        raise ValueError(f"terminal must be 'auto', True, False or a Polytope, got {terminal!r}")
+            return self._lqr_set()
+        # "auto": X_f where it has an interior. A flat X_f (0 <= f) is proven flat by
+        # one LP on the thrust cone, without computing X_f itself.
+        if terminal_set_is_flat(self.model, self.K):
+            return None
+        xf = self._lqr_set()
+        return xf if xf.has_interior() else None
 
     # -------------------------------------------------------------- solving
     def _solve_one(self, x0: np.ndarray) -> tuple[np.ndarray, SolveInfo]:
@@ -206,3 +231,19 @@ class MPCController(Controller):
         ts = "none" if self.terminal_set is None else f"X_f ({self.terminal_set.H.shape[0]} rows)"
         return (f"MPCController(N={self.horizon}, solver={self.solver!r}, "
                 f"constraints={self.model.constraints!r}, terminal={ts})")
+
+
+def _check_terminal(terminal: Any) -> Any:
+    """``terminal`` as "auto", True, False, None or an 8-dimensional Polytope, else an error."""
+    if isinstance(terminal, Polytope):
+        if terminal.H.shape[1] != 8:
+            raise ValueError(f"terminal polytope must live in R^8, got dimension {terminal.H.shape[1]}")
+        return terminal
+    if terminal is None or isinstance(terminal, (bool, np.bool_)):
+        return None if terminal is None else bool(terminal)
+    if isinstance(terminal, str):
+        if terminal != "auto":
+            raise ValueError(f"terminal must be 'auto', True, False or a Polytope, got {terminal!r}")
+        return terminal
+    raise TypeError(f"terminal must be 'auto', True, False or a controllers.Polytope "
+                    f"(Polytope(H, h) for an array of inequalities), got {type(terminal).__name__}")

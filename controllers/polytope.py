@@ -50,6 +50,10 @@ def _lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
         # HiGHS' presolve may not tell infeasible from unbounded; solve without it.
         res = linprog(-c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs",
                       options={"presolve": False})
+    if res.status == 4:
+        # Numerical difficulties: HiGHS' dual simplex can end "Unknown" on degenerate
+        # LPs (e.g. remove_redundant on rows with scaled duplicates); its IPM solves them.
+        res = linprog(-c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm")
     if res.status == 0:
         return "optimal", float(-res.fun), np.asarray(res.x)
     if res.status == 2:

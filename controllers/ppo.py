@@ -133,8 +133,10 @@ class PPOPolicy(Controller):
         Raises
         ------
         ValueError
-            If the path does not exist, is not a run directory or zip, or the zip has
-            no ``<stem>_vecnormalize.pkl`` beside it.
+            If the path does not exist, is not a run directory or zip, the zip is not
+            a stable-baselines3 model (not a zip archive, or without its ``data`` and
+            ``policy.pth`` members), or it has no readable ``<stem>_vecnormalize.pkl``
+            beside it.
         TypeError
             If ``name_or_path`` is neither a str nor a path.
 
@@ -170,6 +172,7 @@ class PPOPolicy(Controller):
         if not norm_path.is_file():
             raise ValueError(f"{str(zip_path)!r} has no observation normalization beside it "
                              f"({norm_path.name})")
+        _check_model_zip(zip_path)
         metadata = _read_metadata(zip_path)
         if dynamics is None:
             dynamics = metadata.get("dynamics", "linear")
@@ -181,13 +184,20 @@ class PPOPolicy(Controller):
             from stable_baselines3.common.save_util import json_to_data
 
             # Only the saved policy_kwargs (the network), without loading the weights twice.
-            with zipfile.ZipFile(zip_path) as archive:
-                data = json_to_data(archive.read("data").decode(), custom_objects=custom)
+            try:
+                with zipfile.ZipFile(zip_path) as archive:
+                    data = json_to_data(archive.read("data").decode(), custom_objects=custom)
+            except (ValueError, UnicodeDecodeError) as exc:
+                raise ValueError(f"{str(zip_path)!r}: its 'data' member is not stable-baselines3's "
+                                 f"JSON ({exc})") from None
             kwargs = dict(data.get("policy_kwargs") or {})
             custom["policy_kwargs"] = {**kwargs, "optimizer_class": _InferenceOnlyOptimizer}
         agent = PPO.load(zip_path, device=device, custom_objects=custom)
-        with open(norm_path, "rb") as fh:
-            vecnorm = pickle.load(fh)
+        try:
+            with open(norm_path, "rb") as fh:
+                vecnorm = pickle.load(fh)
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError) as exc:
+            raise ValueError(f"{norm_path} is not a readable VecNormalize pickle ({exc})") from None
         rms = getattr(vecnorm, "obs_rms", None)
         if rms is None:
             raise ValueError(f"{norm_path} holds no VecNormalize observation statistics")
@@ -272,6 +282,23 @@ class _InferenceOnlyOptimizer:
             raise AttributeError(name)
         raise RuntimeError(f"this PPO agent was loaded for inference only (its optimizer has no {name!r}); "
                            "load it with PPOPolicy.load(..., trainable=True) to train or save it")
+
+
+_MODEL_MEMBERS = ("data", "policy.pth")  # what stable-baselines3's save writes and load reads
+
+
+def _check_model_zip(zip_path: Path) -> None:
+    """Refuse a file that is not a stable-baselines3 model zip, naming it and what is missing."""
+    try:
+        with zipfile.ZipFile(zip_path) as archive:
+            names = set(archive.namelist())
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise ValueError(f"{str(zip_path)!r} is not a zip archive, so not a stable-baselines3 model "
+                         f"({exc})") from None
+    missing = [m for m in _MODEL_MEMBERS if m not in names]
+    if missing:
+        raise ValueError(f"{str(zip_path)!r} is not a stable-baselines3 model zip: it lacks "
+                         f"{', '.join(repr(m) for m in missing)} (holds {len(names)} members)")
 
 
 def _read_metadata(zip_path: Path) -> dict[str, Any]:

@@ -14,38 +14,27 @@ X_f has no interior. The computation still terminates and returns that flat set.
 
 from __future__ import annotations
 
-import hashlib
-import logging
 import time
-from collections import OrderedDict
 from typing import Any
 
 import numpy as np
 
-from .polytope import _NORM_EPS, Polytope, _as_rng, _irredundant_mask, _lp_max
+from . import _set_cache
+from ._gilbert_tan import MaximalAdmissibleSetError, maximal_admissible_set_uncached
+from .polytope import Polytope, _lp_max
 
 __all__ = [
     "controllability_rank",
     "admissible_constraints",
     "maximal_admissible_set",
-    "cached_admissible_sets",
-    "add_admissible_sets",
-    "clear_admissible_sets",
     "MaximalAdmissibleSetError",
     "TerminalSet",
     "terminal_set",
     "feasible_set_lifted",
     "feasible_set_samples",
-    "state_grid",
-    "random_states",
     "lyapunov_decrease",
 ]
 
-logger = logging.getLogger(__name__)
-
-
-class MaximalAdmissibleSetError(RuntimeError):
-    """The Gilbert-Tan iteration did not converge within max_iter steps."""
 
 
 def _matrix(name: str, a: Any, shape: tuple[int | None, int | None] | None = None) -> np.ndarray:
@@ -137,7 +126,8 @@ def admissible_constraints(model: Any, K: Any) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------- Algorithm 1
 def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: float = 1e-9,
-                           raise_on_failure: bool = True) -> tuple[Polytope, int]:
+                           raise_on_failure: bool = True, max_lps: int | None = None,
+                           ) -> tuple[Polytope | None, int]:
     """Maximal output admissible set O = {x : F A_K^t x <= g for all t >= 0}.
 
     Gilbert and Tan's algorithm (the paper's Algorithm 1, with t indexed from 0): with
@@ -164,17 +154,20 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
     raise_on_failure : bool
         Raise :class:`MaximalAdmissibleSetError` when max_iter is reached (default);
         otherwise log a warning and return (P_max_iter, -1).
+    max_lps : int, optional
+        Give up once the iteration needs more LPs than this: (None, -2), not cached.
 
     Returns
     -------
     (Polytope, k_star)
-        k_star is -1 when not converged (only with raise_on_failure=False).
+        k_star is -1 when not converged (only with raise_on_failure=False), -2 (and
+        the polytope None) when ``max_lps`` was reached.
 
     Notes
     -----
-    Converged results are cached by a hash of (A_K, F, g, max_iter, tol): the same
-    inputs again return the same set at once (:func:`cached_admissible_sets`,
-    :func:`add_admissible_sets`, :func:`clear_admissible_sets`).
+    Converged results are cached in this process by a hash of (A_K, F, g, max_iter,
+    tol): the same inputs again return the same set at once (the private
+    ``controllers._set_cache``; ``clear_admissible_sets()`` there forgets them).
     """
     A_K = _matrix("A_K", A_K, (None, None))
     n = A_K.shape[0]
@@ -186,150 +179,15 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         raise ValueError(f"max_iter must be a non-negative int, got {max_iter!r}")
     if tol < 0:
         raise ValueError(f"tol must be >= 0, got {tol}")
-    key = _cache_key(A_K, F, g, int(max_iter), float(tol))
-    if key in _MAS_CACHE:
-        _MAS_CACHE.move_to_end(key)
-        H, h, k_star = _MAS_CACHE[key]
-        return Polytope(H, h), k_star
-    P, k_star = _maximal_admissible_set(A_K, F, g, int(max_iter), float(tol), raise_on_failure)
+    key = _set_cache.cache_key(A_K, F, g, int(max_iter), float(tol))
+    hit = _set_cache.lookup(key)
+    if hit is not None:
+        return Polytope(hit[0], hit[1]), hit[2]
+    P, k_star = maximal_admissible_set_uncached(A_K, F, g, int(max_iter), float(tol), raise_on_failure,
+                                                max_lps)
     if k_star >= 0:
-        _MAS_CACHE[key] = (P.H, P.h, k_star)
-        while len(_MAS_CACHE) > _MAS_CACHE_SIZE:
-            _MAS_CACHE.popitem(last=False)
+        _set_cache.store(key, P.H, P.h, k_star)
     return P, k_star
-
-
-#: Results of :func:`maximal_admissible_set` by a hash of its inputs: building MPC
-#: controllers for the same model and weights (a horizon sweep, the benchmark's
-#: chunks, another process's warm-up) computes X_f once.
-_MAS_CACHE: OrderedDict[str, tuple[np.ndarray, np.ndarray, int]] = OrderedDict()
-_MAS_CACHE_SIZE = 32
-
-
-def _cache_key(A_K: np.ndarray, F: np.ndarray, g: np.ndarray, max_iter: int, tol: float) -> str:
-    digest = hashlib.sha256(f"{A_K.shape} {F.shape} {max_iter} {tol!r}".encode())
-    for a in (A_K, F, g):
-        digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-    return digest.hexdigest()
-
-
-def cached_admissible_sets() -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
-    """The maximal admissible sets computed in this process, by input hash: (H, h, k_star).
-
-    With :func:`add_admissible_sets` another process can reuse them (their keys hash
-    the exact inputs, so a set is only ever reused for the same A_K, F, g, max_iter, tol).
-    """
-    return dict(_MAS_CACHE)
-
-
-def clear_admissible_sets() -> None:
-    """Forget the cached maximal admissible sets (e.g. to time their computation)."""
-    _MAS_CACHE.clear()
-
-
-def add_admissible_sets(sets: dict[str, tuple[Any, Any, int]]) -> None:
-    """Add results of :func:`cached_admissible_sets` (from another process) to this one's.
-
-    Raises
-    ------
-    TypeError, ValueError
-        If an entry is not (H, h, k_star) of matching shapes with k_star >= 0.
-    """
-    if not isinstance(sets, dict):
-        raise TypeError(f"sets must be a dict from cached_admissible_sets(), got {type(sets).__name__}")
-    checked = {}
-    for key, entry in sets.items():
-        if not isinstance(key, str) or not isinstance(entry, tuple) or len(entry) != 3:
-            raise TypeError("each entry must map a str key to (H, h, k_star)")
-        H, h, k_star = (np.asarray(entry[0], dtype=np.float64), np.asarray(entry[1], dtype=np.float64),
-                        entry[2])
-        if H.ndim != 2 or h.shape != (H.shape[0],) or not isinstance(k_star, int) or k_star < 0:
-            raise ValueError(f"bad admissible-set entry {key[:12]}: H {H.shape}, h {h.shape}, "
-                             f"k_star {k_star!r}")
-        checked[key] = (H, h, k_star)
-    for key, entry in checked.items():
-        _MAS_CACHE[key] = entry
-    while len(_MAS_CACHE) > _MAS_CACHE_SIZE:
-        _MAS_CACHE.popitem(last=False)
-
-
-def _maximal_admissible_set(A_K: np.ndarray, F: np.ndarray, g: np.ndarray, max_iter: int, tol: float,
-                            raise_on_failure: bool) -> tuple[Polytope, int]:
-    n = A_K.shape[0]
-    norms = np.linalg.norm(F, axis=1)
-    zero = norms <= _NORM_EPS
-    if np.any(g[zero] < -tol):
-        logger.info("maximal_admissible_set: a zero row with negative bound: the set is empty")
-        return Polytope(np.zeros((1, n)), -np.ones(1)), 0
-    F, g = F[~zero] / norms[~zero, None], g[~zero] / norms[~zero]
-    if len(g) == 0:
-        return Polytope(np.zeros((0, n)), np.zeros(0)), 0
-
-    H_rows, h_rows = [F], [g]
-    H, h = F.copy(), g.copy()
-    if _lp_max(np.zeros(n), H, h)[0] == "infeasible":
-        logger.info("maximal_admissible_set: the constraints at t = 0 are infeasible")
-        return Polytope(np.zeros((1, n)), -np.ones(1)), 0
-
-    # Once a row is implied at some step it is implied at every later one:
-    # max over P_k of F_i A^(k+1) x <= max over A P_k (a subset of P_(k-1)) of F_i A^k y.
-    # So only the rows not yet implied need LPs.
-    pending = np.ones(len(g), dtype=bool)
-    witnesses: list[np.ndarray | None] = [None] * len(g)  # rows of step 0 have none
-    n_lps = 0
-    M = A_K.copy()
-    k_star = -1
-    for k in range(max_iter + 1):
-        C = F @ M  # the rows at step k + 1
-        new_rows, new_rhs = [], []
-        for i in np.flatnonzero(pending):
-            c = C[i]
-            cn = np.linalg.norm(c)
-            if cn <= _NORM_EPS:
-                if g[i] < -tol:  # 0 <= g_i < 0: nothing satisfies it
-                    new_rows.append(c)
-                    new_rhs.append(g[i])
-                    witnesses.append(None)
-                else:
-                    pending[i] = False
-                continue
-            status, val, x = _lp_max(c, H, h)
-            n_lps += 1
-            if status == "infeasible":
-                raise RuntimeError("maximal_admissible_set: P_k became infeasible (numerical trouble)")
-            if val > g[i] + tol:
-                new_rows.append(c / cn)
-                new_rhs.append(g[i] / cn)
-                witnesses.append(x)  # in P_k, violating the new row (None if unbounded)
-            else:
-                pending[i] = False
-        if not new_rows:
-            k_star = k
-            break
-        H_rows.append(np.array(new_rows))
-        h_rows.append(np.array(new_rhs))
-        H, h = np.vstack(H_rows), np.concatenate(h_rows)
-        M = M @ A_K
-    if k_star < 0:
-        msg = (f"maximal_admissible_set did not converge within max_iter={max_iter} steps "
-               f"({h.size} rows); is A_K stable and the set bounded?")
-        if raise_on_failure:
-            raise MaximalAdmissibleSetError(msg)
-        logger.warning(msg)
-    # Pruning: a row whose witness satisfies every other final row is irredundant
-    # without an LP; the others get the usual LP test.
-    needed = np.zeros(len(h), dtype=bool)
-    slack_tol = 1e-9
-    for j, w in enumerate(witnesses):
-        if w is not None:
-            viol = H @ w - h
-            viol[j] = -np.inf
-            needed[j] = bool(np.all(viol <= slack_tol))
-    keep = _irredundant_mask(H, h, max(tol, 1e-12), needed=needed)
-    pruned = Polytope(H[keep], h[keep])
-    logger.debug("maximal_admissible_set: k*=%d, %d rows -> %d after pruning (%d without LP), "
-                 "%d LPs before pruning", k_star, len(h), pruned.n_constraints, int(needed.sum()), n_lps)
-    return pruned, k_star
 
 
 class TerminalSet(Polytope):
@@ -397,12 +255,18 @@ def terminal_set(model: Any, K: Any, max_iter: int = 500, tol: float = 1e-9) -> 
     >>> xf.has_interior()
     True
     """
+    return _terminal_set(model, K, max_iter, tol, None)
+
+
+def _terminal_set(model: Any, K: Any, max_iter: int, tol: float, max_lps: int | None) -> TerminalSet | None:
     _check_model(model)
     K = _gain(model, K)
     t0 = time.perf_counter()
     A_K = np.asarray(model.A) + np.asarray(model.B) @ K
     F, g = admissible_constraints(model, K)
-    P, k_star = maximal_admissible_set(A_K, F, g, max_iter=max_iter, tol=tol)
+    P, k_star = maximal_admissible_set(A_K, F, g, max_iter=max_iter, tol=tol, max_lps=max_lps)
+    if P is None:
+        return None
     seconds = time.perf_counter() - t0
     return TerminalSet(P.H, P.h, k_star=k_star, F=F, g=g, A_K=A_K, seconds=seconds)
 
@@ -525,59 +389,6 @@ def feasible_set_samples(model: Any, terminal: Any, N: int, samples: Any,
         status, _, _ = _lp_max(zero_c, Hu, lifted.h - Hx @ x0)
         feasible[s] = status == "optimal"
     return X, feasible
-
-
-def state_grid(dims: tuple[int, ...] = (0, 2), bounds: Any = ((-1.0, 1.0), (-1.0, 1.0)),
-               num: int | tuple[int, ...] = 41, base: Any = None, n_states: int = 8) -> np.ndarray:
-    """A regular grid of states over ``dims``, the other coordinates from ``base``.
-
-    Parameters
-    ----------
-    dims : tuple of int
-        The coordinates that vary (default px, pz).
-    bounds : sequence of (low, high)
-        One range per dim.
-    num : int or tuple of int
-        Points per dim.
-    base : array_like (n_states,), optional
-        Values of the other coordinates (zeros by default).
-
-    Returns
-    -------
-    ndarray (prod(num), n_states); the first dim varies slowest (``indexing="ij"``).
-    """
-    dims = tuple(int(d) for d in dims)
-    bounds = np.asarray(bounds, dtype=np.float64)
-    if bounds.shape != (len(dims), 2):
-        raise ValueError(f"bounds must have shape ({len(dims)}, 2), got {bounds.shape}")
-    nums = (num,) * len(dims) if isinstance(num, (int, np.integer)) else tuple(num)
-    if len(nums) != len(dims) or any(int(k) < 1 for k in nums):
-        raise ValueError(f"num must be a positive int or one per dim, got {num!r}")
-    base_x = np.zeros(n_states) if base is None else _matrix("base", base, (n_states,))
-    if any(not 0 <= d < n_states for d in dims):
-        raise ValueError(f"dims must lie in [0, {n_states}), got {dims}")
-    axes = [np.linspace(lo, hi, int(k)) for (lo, hi), k in zip(bounds, nums)]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    X = np.tile(base_x, (mesh[0].size, 1))
-    for d, g in zip(dims, mesh):
-        X[:, d] = g.ravel()
-    return X
-
-
-def random_states(n: int, dims: tuple[int, ...] = (0, 2), bounds: Any = ((-1.0, 1.0), (-1.0, 1.0)),
-                  rng: Any = None, base: Any = None, n_states: int = 8) -> np.ndarray:
-    """``n`` states uniform over the box ``bounds`` in ``dims``, others from ``base``."""
-    dims = tuple(int(d) for d in dims)
-    bounds = np.asarray(bounds, dtype=np.float64)
-    if bounds.shape != (len(dims), 2):
-        raise ValueError(f"bounds must have shape ({len(dims)}, 2), got {bounds.shape}")
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-        raise ValueError(f"n must be a non-negative int, got {n!r}")
-    base_x = np.zeros(n_states) if base is None else _matrix("base", base, (n_states,))
-    gen = _as_rng(rng)
-    X = np.tile(base_x, (n, 1))
-    X[:, list(dims)] = gen.uniform(bounds[:, 0], bounds[:, 1], size=(n, len(dims)))
-    return X
 
 
 # ---------------------------------------------------------------------- eq. 20

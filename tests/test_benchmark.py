@@ -543,7 +543,7 @@ def test_warm_up_hands_its_terminal_set_to_this_process():
     import time
 
     import benchmarks.episodes as episodes
-    import controllers.sets as sets_module
+    import controllers._set_cache as set_cache
     from ballcatch_env import BallCatchConfig, linear_model
     from benchmarks.executors import LocalPool
     from controllers import MPCController
@@ -557,14 +557,14 @@ def test_warm_up_hands_its_terminal_set_to_this_process():
     finally:
         pool.close()
     assert episodes._SHARED_SETS
-    sets_module.clear_admissible_sets()
+    set_cache.clear_admissible_sets()
     episodes._adopt_shared_sets()
-    adopted = set(sets_module.cached_admissible_sets())
+    adopted = set(set_cache.cached_admissible_sets())
     assert adopted and not episodes._SHARED_SETS
     model = linear_model(BallCatchConfig())
     shared = MPCController(model)._shortcut_set
-    assert set(sets_module.cached_admissible_sets()) == adopted  # built from the shared set: nothing computed
-    sets_module.clear_admissible_sets()
+    assert set(set_cache.cached_admissible_sets()) == adopted  # built from the shared set: nothing computed
+    set_cache.clear_admissible_sets()
     fresh = MPCController(model)._shortcut_set
     np.testing.assert_array_equal(shared.H, fresh.H)
     np.testing.assert_array_equal(shared.h, fresh.h)

@@ -313,3 +313,27 @@ def test_bad_observations_raise(shipped, bad):
     _, policy = shipped
     with pytest.raises(ValueError):
         policy.predict(bad)
+
+
+def test_load_refuses_a_file_that_is_not_a_model_zip(tmp_path):
+    for stem in ("agent", "empty", "partial"):  # the normalization is there; the zip is not a model
+        (tmp_path / f"{stem}_vecnormalize.pkl").write_bytes(b"junk")
+    fake = tmp_path / "agent.zip"
+    fake.write_text("not a zip")
+    with pytest.raises(ValueError, match=r"agent\.zip.*not a zip archive"):
+        PPOPolicy.load(fake)
+    empty = tmp_path / "empty.zip"
+    zipfile.ZipFile(empty, "w").close()
+    with pytest.raises(ValueError, match=r"empty\.zip.*lacks 'data', 'policy\.pth'"):
+        PPOPolicy.load(empty)
+    partial = tmp_path / "partial.zip"
+    with zipfile.ZipFile(partial, "w") as archive:
+        archive.writestr("data", "{not json")
+        archive.writestr("policy.pth", b"")
+    with pytest.raises(ValueError, match=r"partial\.zip.*'data' member"):
+        PPOPolicy.load(partial)
+    model = tmp_path / "model.zip"  # a real model zip, but its statistics are junk
+    model.write_bytes((AGENTS_DIR / "default.zip").read_bytes())
+    (tmp_path / "model_vecnormalize.pkl").write_bytes(b"junk")
+    with pytest.raises(ValueError, match=r"model_vecnormalize\.pkl is not a readable VecNormalize pickle"):
+        PPOPolicy.load(model)

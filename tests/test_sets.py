@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
+from state_samplers import random_states, state_grid
 
 from ballcatch_env import BallCatchConfig, linear_model
 from controllers.lqr import LQRController
@@ -22,8 +23,6 @@ from controllers.sets import (
     feasible_set_samples,
     lyapunov_decrease,
     maximal_admissible_set,
-    random_states,
-    state_grid,
     terminal_set,
 )
 
@@ -549,6 +548,16 @@ def test_remove_redundant_preserves_set(seed, d, m):
         assert val > R.h[i] + 1e-9
 
 
+def test_remove_redundant_survives_a_degenerate_lp():
+    """HiGHS' dual simplex ended "model_status Unknown" on one of these LPs (a RuntimeError)."""
+    P = random_polytope(54, 3, 17)
+    Q = Polytope(np.vstack([P.H, 3.0 * P.H[:2], P.H[:2], np.zeros((1, 3))]),
+                 np.concatenate([P.h, 3.0 * P.h[:2], P.h[:2] + 0.5, [1.0]]))
+    R = Q.remove_redundant()
+    pts = np.random.default_rng(0).uniform(-2.5, 2.5, size=(3000, 3))
+    np.testing.assert_array_equal(R.contains(pts, tol=1e-9), Q.contains(pts, tol=1e-9))
+
+
 def test_remove_redundant_box_and_empty():
     box = Polytope.from_box([0, 0, 0], [1, 1, 1])
     H = np.vstack([box.H, [[1, 1, 1]], [[1, 0, 0]], [[0, 0, 0]]])
@@ -597,25 +606,26 @@ def test_convex_hull_2d():
 
 # ------------------------------------------------------------------ cache
 def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
+    import controllers._set_cache as set_cache
     import controllers.sets as sets_module
 
     model, lqr, _ = paper
     A_K = model.A + model.B @ lqr.K
     F, g = sets_module.admissible_constraints(model, lqr.K)
-    sets_module.clear_admissible_sets()
+    set_cache.clear_admissible_sets()
     first, k1 = sets_module.maximal_admissible_set(A_K, F, g)
     again, k2 = sets_module.maximal_admissible_set(A_K, F, g)
-    assert k1 == k2 and len(sets_module.cached_admissible_sets()) == 1
+    assert k1 == k2 and len(set_cache.cached_admissible_sets()) == 1
     np.testing.assert_array_equal(first.H, again.H)
     np.testing.assert_array_equal(first.h, again.h)
     # any change of the inputs is a new computation
     sets_module.maximal_admissible_set(A_K, F, g * 1.01)
     sets_module.maximal_admissible_set(A_K, F, g, tol=1e-8)
-    assert len(sets_module.cached_admissible_sets()) == 3
+    assert len(set_cache.cached_admissible_sets()) == 3
     # another process's results: export, forget, adopt, and the next call is a hit
-    exported = sets_module.cached_admissible_sets()
-    sets_module.clear_admissible_sets()
-    sets_module.add_admissible_sets(exported)
+    exported = set_cache.cached_admissible_sets()
+    set_cache.clear_admissible_sets()
+    set_cache.add_admissible_sets(exported)
     hit, k3 = sets_module.maximal_admissible_set(A_K, F, g)
     assert k3 == k1
     np.testing.assert_array_equal(hit.H, first.H)
@@ -629,7 +639,7 @@ def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
     ({"k": (np.zeros((2, 8)), np.zeros(2), -1)}, ValueError),
 ])
 def test_add_admissible_sets_rejects_bad_entries(bad, exc):
-    from controllers.sets import add_admissible_sets
+    from controllers._set_cache import add_admissible_sets
 
     with pytest.raises(exc):
         add_admissible_sets(bad)
