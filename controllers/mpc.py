@@ -157,10 +157,10 @@ class MPCController(Controller):
             if not np.allclose(self.P, self.P.T) or np.linalg.eigvalsh(self.P).min() < -1e-12:
                 raise ValueError("P must be symmetric positive semidefinite")
         self._use_shortcut = bool(lqr_shortcut) and P is None
-        self._xf: TerminalSet | None = None  # X_f of the LQR loop, computed when first needed
+        # X_f of the LQR loop: now if cheap (or cached), else when first needed.
+        self._xf: TerminalSet | None = terminal_set_within(model, self.K, EAGER_XF_LPS) \
+            if self._use_shortcut else None
         self.terminal_set = self._choose_terminal(terminal)
-        if self._use_shortcut and self._xf is None:  # now if cheap (or cached), else at the first solve
-            self._xf = terminal_set_within(model, self.K, EAGER_XF_LPS)
         qp = build_condensed_qp(model, self.horizon, self.Q, self.R, self.P, self.terminal_set)
         self._qp = qp
         self._hard = make_backend(solver, qp)
@@ -185,9 +185,9 @@ class MPCController(Controller):
             return None
         if terminal is True:
             return self._lqr_set()
-        # "auto": X_f where it has an interior. A flat X_f (0 <= f) is proven flat by
-        # one LP on the thrust cone, without computing X_f itself.
-        if terminal_set_is_flat(self.model, self.K):
+        # "auto": X_f where it has an interior. Where X_f is not at hand, a flat one
+        # (0 <= f) is proven flat by one LP on the thrust cone, without computing it.
+        if self._xf is None and terminal_set_is_flat(self.model, self.K):
             return None
         xf = self._lqr_set()
         return xf if xf.has_interior() else None
