@@ -7,9 +7,14 @@ the moving content on it with the numpy rasterizer of :mod:`._raster`, projected
 the very transform matplotlib would use, so a frame costs a few milliseconds instead
 of a full matplotlib draw (~100 ms).
 
-The view box covers the ball's whole flight over the episode and the quadrotor's
-start, with the margins of the former per-frame matplotlib view, and is refitted
-(a new background, cached per renderer) only when something leaves it.
+The view box is a cube around the trails so far and the ball's flight over the next
+``LOOKAHEAD`` s, with the margins of the former per-frame matplotlib view, snapped to a
+0.25 m grid. It is refitted only when the ball or the quadrotor leaves it, and a
+kept view (8 per renderer) that holds the new content and is at most ``REUSE_SPAN``
+times wider is reused, so most episodes cost one or two matplotlib draws. Frames
+therefore depend on the renderer's history of views, not on the state alone (but the
+same calls give the same frames). The title (time and |p|) is drawn per frame with
+matplotlib's font, without matplotlib's layout.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ ROTOR_RADIUS = 0.08  # m
 TITLE_PT = 12.0
 _GRID = 0.25  # m: view boxes are snapped to this grid, so episodes share backgrounds
 _VIEWS_KEPT = 8
+REUSE_SPAN = 1.5  # a kept view up to this much wider than the fitted one is reused
 LOOKAHEAD = 0.5  # s of the ball's flight ahead that a refitted view box covers
 _ARM_DIRECTIONS = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]])  # body frame, arm tips
 _ROTOR_CIRCLE = np.stack([np.cos(np.linspace(0, 2 * np.pi, 17)),
@@ -99,10 +105,10 @@ class View:
         disp = xy @ self.affine[:2, :2].T + self.affine[:2, 2]
         return np.column_stack([disp[:, 0], self.background.shape[0] - disp[:, 1]])
 
-    def holds(self, points: np.ndarray) -> bool:
-        """Whether all points lie inside the box."""
+    def holds(self, points: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether all points lie inside the box, at least ``margin`` from its faces."""
         c = np.asarray(self.center)
-        return bool(np.all(np.abs(np.asarray(points) - c) <= self.span))
+        return bool(np.all(np.abs(np.asarray(points) - c) <= self.span - margin))
 
 
 class Backdrop:
@@ -233,6 +239,11 @@ class Renderer:
         center = tuple(float(_GRID * round(c / _GRID)) for c in 0.5 * (lo + hi))
         key = (*center, span)
         if key not in self._views:
+            # A kept view that holds the content without zooming out much saves a draw.
+            fits = [v for v in self._views.values()
+                    if v.span <= REUSE_SPAN * span and v.holds(points, margin=ARM_LENGTH)]
+            if fits:
+                return min(fits, key=lambda v: v.span)
             if self._backdrop is None:
                 self._backdrop = Backdrop(self.size)
             self.views_drawn += 1

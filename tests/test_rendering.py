@@ -136,6 +136,15 @@ def test_view_box_follows_the_content_and_backgrounds_are_cached():
     assert r.views_drawn == 2
 
 
+def test_a_similar_episode_reuses_a_kept_view():
+    r = Renderer(BallCatchConfig())
+    _frame([X0], r)
+    nearby = X0.copy()
+    nearby[0] += 0.3  # another fitted box (its centre moves), but the first one holds it
+    _frame([nearby], r)
+    assert r.views_drawn == 1
+
+
 def test_polyline_coverage_matches_its_length():
     img = np.full((40, 80, 3), 255, np.uint8)
     _raster.polyline(img, np.array([[10.0, 20.0], [60.0, 20.0]]), 1.0, np.zeros(3))
