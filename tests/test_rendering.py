@@ -162,3 +162,20 @@ def test_check_env_is_silent_with_rgb_array():
 def test_bad_size_is_refused():
     with pytest.raises(ValueError, match="size"):
         Renderer(BallCatchConfig(), size=(10, 480))
+
+
+def test_human_mode_shows_frames_in_a_window(monkeypatch):
+    import matplotlib
+
+    import ballcatch_env.rendering as rendering
+
+    monkeypatch.setattr(rendering, "_has_display", lambda: True)
+    if matplotlib.get_backend().lower() != "agg":
+        pytest.skip("needs the headless Agg backend to stand in for a window")
+    r = Renderer(BallCatchConfig(), human=True)
+    r.reset(X0)
+    assert r.render({"v_bz": V_BZ}, 0.0) is None
+    shown = np.asarray(r._image.get_array())
+    assert shown.shape == (480, 480, 3) and _pixels(shown, BALL_RGB).sum() > 20
+    r.close()
+    assert r._window is None
