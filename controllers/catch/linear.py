@@ -1,0 +1,211 @@
+"""The exact catch test on the linear plant, and the scan over catch steps shared with the planner.
+
+For each catch step k (1..K) and each fixed fraction s of that step's segment, one
+:class:`~controllers.catch.program.CatchProgram` decides whether an admissible input
+sequence brings the segment point within the radius. Feasibility is not monotone in k, so
+the scan goes through k (and s) in time order; the first feasible pair is the earliest
+catch. A cheap necessary condition prunes most pairs before any solve: under the input box
+alone the three axes of the linear model are decoupled, so the reachable set of the
+segment point is a box, computed in closed form; if that box stays farther than the radius
+from the origin, no solve is needed.
+
+How the test can differ from the env's continuous one: the env catches when *some* point of
+a step's segment is within the radius; the programs test the fixed points s in
+{1/n, 2/n, ..., 1} (and s = 0 for the first step, the start itself). A plan found by the
+scan really catches (each is rolled out with the env's own step and contact test before it
+counts); a catch whose only contact falls between the fixed points is missed. The test can
+therefore only under-report, by the discretization of s.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_step, segment_approach
+
+from .program import CatchCost, CatchProgram, ProgramResult, check_rules
+from .types import Catchability
+
+__all__ = ["SEGMENT_POINTS", "CatchScanner", "Found", "Rollout", "linear_catchability", "rollout",
+           "scanner_for"]
+
+#: Fixed points per segment: s in {1/4, 1/2, 3/4, 1}.
+SEGMENT_POINTS = 4
+#: A "closest" solve counts as a catch when its slack t stays below this (m); the plan radius
+#: sits RADIUS_MARGIN (2e-6) inside the catch radius, so such a plan is still inside.
+T_ACCEPT = 1e-6
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """What the env's linear plant does with an input sequence.
+
+    ``hit_step``: the step (1-based) of the first contact that counts as a catch, None if
+    none does (no contact, a failure bound crossed first, or a contact faster than
+    ``catch_speed_max``: ``collided``). ``states`` (k + 1, 8): x(0..k) as the env computes them.
+    """
+
+    hit_step: int | None
+    catch_time: float | None
+    catch_speed: float | None
+    collided: bool
+    states: np.ndarray
+
+
+def rollout(model: LinearModel, x0: np.ndarray, U: np.ndarray) -> Rollout:
+    """Roll ``U`` (k, 3) out from ``x0`` with the env's step and contact test (``ballcatch_env``)."""
+    c = model.config
+    x = np.asarray(x0, dtype=np.float64).reshape(8, 1)
+    states = [x[:, 0].copy()]
+    limits = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
+    for j, u in enumerate(np.asarray(U, dtype=np.float64)):
+        x_new = linear_step(x, u.reshape(3, 1), c.dt, c.gravity)
+        states.append(x_new[:, 0].copy())
+        _, hit, s_hit = segment_approach(x[0:3], x_new[0:3], c.catch_radius)
+        if hit[0]:
+            speed = float(np.linalg.norm(x[3:6, 0]))
+            fast = c.catch_speed_max is not None and speed > c.catch_speed_max
+            return Rollout(None if fast else j + 1, (j + float(s_hit[0])) * c.dt, speed, fast,
+                           np.array(states))
+        if np.any(np.abs(x_new[:, 0]) > limits):
+            break
+        x = x_new
+    return Rollout(None, None, None, False, np.array(states))
+
+
+@dataclass(frozen=True)
+class Found:
+    """A verified catching plan: catch step ``k``, segment fraction ``s`` and the solve behind it."""
+
+    k: int
+    s: float
+    pair: int
+    result: ProgramResult
+    rollout: Rollout
+
+
+class CatchScanner:
+    """All catch programs of one model and rule set, scanned in time order.
+
+    Parameters
+    ----------
+    model : LinearModel
+    rules : {"eq15", "free"}
+    segment_points : int
+        n: the fixed points s = 1/n, ..., 1 of each step's segment.
+    cost : CatchCost, optional
+        None: feasibility programs (the ceiling); a cost: the planner's programs.
+
+    Programs are built on first use and kept; a scan updates and solves them.
+    """
+
+    def __init__(self, model: LinearModel, rules: str = "eq15", segment_points: int = SEGMENT_POINTS,
+                 cost: CatchCost | None = None) -> None:
+        if not isinstance(model, LinearModel) or model.config is None:
+            raise TypeError("model must be a LinearModel built by ballcatch_env.linear_model")
+        if isinstance(segment_points, bool) or not isinstance(segment_points, int) or segment_points < 1:
+            raise ValueError(f"segment_points must be a positive integer, got {segment_points!r}")
+        self.model, self.rules, self.cost = model, check_rules(rules), cost
+        self.max_steps = model.config.max_episode_steps
+        fractions = [j / segment_points for j in range(1, segment_points + 1)]
+        self.pairs = [(1, 0.0)] + [(k, s) for k in range(1, self.max_steps + 1) for s in fractions]
+        self.pair_k = np.array([k for k, _ in self.pairs])
+        self._programs: dict[int, CatchProgram] = {}
+        self._box_map, self._box_lo, self._box_hi = self._reach_boxes()
+        self.solves = 0
+
+    def _reach_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q(k, s) = M x0 + D U; under the input box alone each axis of q spans an interval."""
+        from controllers.mpc_qp import prediction_matrices
+
+        m, K = self.model, self.max_steps
+        Phi, Gamma = prediction_matrices(m.A, m.B, K)
+        maps, lo, hi = [], [], []
+        for k, s in self.pairs:
+            C = np.hstack([np.eye(3), s * m.dt * np.eye(3), np.zeros((3, 2))])
+            if k == 1:
+                M, D = C, np.zeros((3, 0))
+            else:
+                M = C @ Phi[8 * (k - 2):8 * (k - 1)]
+                D = C @ Gamma[8 * (k - 2):8 * (k - 1), :3 * (k - 1)]
+            umin, umax = np.tile(m.u_min, k - 1), np.tile(m.u_max, k - 1)
+            maps.append(M)
+            lo.append(np.minimum(D * umin, D * umax).sum(axis=1))
+            hi.append(np.maximum(D * umin, D * umax).sum(axis=1))
+        return np.array(maps), np.array(lo), np.array(hi)
+
+    def distance_bound(self, x0: np.ndarray) -> np.ndarray:
+        """Per pair, a lower bound on the distance its segment point can reach (m)."""
+        center = self._box_map @ np.asarray(x0, dtype=np.float64)
+        gap = np.maximum(np.maximum(center + self._box_lo, -(center + self._box_hi)), 0.0)
+        return np.sqrt((gap * gap).sum(axis=1))
+
+    def candidates(self, x0: np.ndarray, steps_left: int) -> np.ndarray:
+        """Pair indices, in time order, within ``steps_left`` steps that the box bound keeps."""
+        keep = (self.distance_bound(x0) <= self.model.config.catch_radius) & (self.pair_k <= steps_left)
+        return np.flatnonzero(keep)
+
+    def program(self, pair: int) -> CatchProgram:
+        if pair not in self._programs:
+            k, s = self.pairs[pair]
+            self._programs[pair] = CatchProgram(self.model, k, s, self.rules, self.cost)
+        return self._programs[pair]
+
+    def try_pair(self, x0: np.ndarray, pair: int, mode: str) -> tuple[Found | None, ProgramResult]:
+        """Solve one pair; a Found if it yields a catch that the rollout confirms."""
+        result = self.program(pair).solve(x0, mode)
+        self.solves += 1
+        if not result.ok or result.t > T_ACCEPT:
+            return None, result
+        ro = rollout(self.model, x0, result.U)
+        if ro.hit_step is None:
+            return None, result
+        k, s = self.pairs[pair]
+        return Found(k, s, pair, result, ro), result
+
+    def earliest(self, x0: np.ndarray, steps_left: int | None = None,
+                 mode: str = "closest") -> tuple[Found | None, list[ProgramResult]]:
+        """The earliest verified catch within ``steps_left`` (default: the whole episode).
+
+        Returns the catch (or None) and every solve's result, so callers can tell "no catch"
+        from solver failures.
+        """
+        steps = self.max_steps if steps_left is None else int(steps_left)
+        results = []
+        for pair in self.candidates(x0, steps):
+            found, result = self.try_pair(x0, int(pair), mode)
+            results.append(result)
+            if found is not None:
+                return found, results
+        return None, results
+
+
+@functools.lru_cache(maxsize=16)
+def scanner_for(config: BallCatchConfig, rules: str, segment_points: int = SEGMENT_POINTS,
+                cost: CatchCost | None = None) -> CatchScanner:
+    """The scanner of ``config`` (built once per process and arguments)."""
+    return CatchScanner(linear_model(config), rules, segment_points, cost)
+
+
+def linear_catchability(config: BallCatchConfig, x0: np.ndarray, rules: str = "eq15",
+                        segment_points: int = SEGMENT_POINTS) -> Catchability:
+    """Exact catch test of start ``x0`` (8,) on the linear plant of ``config`` (bound ``"exact"``).
+
+    Exact up to the discretization of each segment (module docstring): a ``True`` comes with
+    inputs that catch in the env; a ``False`` may miss a catch whose only contact falls
+    between the fixed points. Raises ValueError for a non-finite ``x0`` or unknown ``rules``.
+    """
+    x0 = np.asarray(x0, dtype=np.float64)
+    if x0.shape != (8,) or not np.isfinite(x0).all():
+        raise ValueError(f"x0 must be a finite array of shape (8,), got {x0!r}")
+    found, results = scanner_for(config, check_rules(rules), segment_points).earliest(x0)
+    if found is None:
+        failed = [r.status for r in results if not (r.ok or r.infeasible)]
+        if failed:
+            raise RuntimeError(f"catch programs failed ({', '.join(sorted(set(failed)))}) for x0 = {x0}")
+        return Catchability(False, "exact", None, None)
+    ro = found.rollout
+    return Catchability(True, "exact", ro.catch_time, found.result.U[:ro.hit_step].copy())
