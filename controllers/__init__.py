@@ -5,6 +5,7 @@ The model-based controllers read the state from the observation and plan with
 """
 
 from .base import Controller, as_states
+from .intercept import InterceptInfo, InterceptMPC
 from .lqr import PAPER_Q, PAPER_R, LQRController, dlqr
 from .mpc import MPCController, SolveInfo
 from .polytope import Polytope
@@ -20,7 +21,8 @@ from .sets import (
 )
 
 __all__ = [
-    "Controller", "LQRController", "MPCController", "PPOPolicy", "PAPER_Q", "PAPER_R", "Polytope",
+    "Controller", "InterceptInfo", "InterceptMPC", "LQRController", "MPCController", "PPOPolicy",
+    "PAPER_Q", "PAPER_R", "Polytope",
     "SolveInfo", "TerminalSet", "admissible_constraints", "as_states", "controllability_rank", "dlqr",
     "feasible_set_lifted", "feasible_set_samples", "lyapunov_decrease", "maximal_admissible_set",
     "terminal_set",

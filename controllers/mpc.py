@@ -193,6 +193,12 @@ class MPCController(Controller):
         return np.clip(self.K @ x0, model.u_min, model.u_max), SolveInfo(
             "fallback", iters, t, True, False, 0.0, False)
 
+    def reset(self) -> None:
+        """Forget the backends' warm starts (DAQP's primal start) between episodes."""
+        for backend in (self._hard, self._soft):
+            if backend is not None and hasattr(backend, "reset"):
+                backend.reset()
+
     def control_batch(self, x: np.ndarray) -> np.ndarray:
         out = np.empty((x.shape[0], 3))
         infos = []

@@ -59,21 +59,22 @@ def rollout(model: LinearModel, x0: np.ndarray, U: np.ndarray) -> Rollout:
     """Roll ``U`` (k, 3) out from ``x0`` with the env's step and contact test (``ballcatch_env``)."""
     c = model.config
     x = np.asarray(x0, dtype=np.float64).reshape(8, 1)
-    states = [x[:, 0].copy()]
+    columns = [x]
+    for u in np.asarray(U, dtype=np.float64):
+        x = linear_step(x, u.reshape(3, 1), c.dt, c.gravity)
+        columns.append(x)
+    S = np.hstack(columns)
+    _, hit, s_hit = segment_approach(S[0:3, :-1], S[0:3, 1:], c.catch_radius)
     limits = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
-    for j, u in enumerate(np.asarray(U, dtype=np.float64)):
-        x_new = linear_step(x, u.reshape(3, 1), c.dt, c.gravity)
-        states.append(x_new[:, 0].copy())
-        _, hit, s_hit = segment_approach(x[0:3], x_new[0:3], c.catch_radius)
-        if hit[0]:
-            speed = float(np.linalg.norm(x[3:6, 0]))
-            fast = c.catch_speed_max is not None and speed > c.catch_speed_max
-            return Rollout(None if fast else j + 1, (j + float(s_hit[0])) * c.dt, speed, fast,
-                           np.array(states))
-        if np.any(np.abs(x_new[:, 0]) > limits):
-            break
-        x = x_new
-    return Rollout(None, None, None, False, np.array(states))
+    out = np.any(np.abs(S[:, 1:]) > limits[:, None], axis=0)
+    events = np.flatnonzero(hit | out)
+    states = S.T.copy()
+    if events.size == 0 or not hit[events[0]]:  # no contact, or a failure bound first
+        return Rollout(None, None, None, False, states)
+    j = int(events[0])
+    speed = float(np.linalg.norm(S[3:6, j]))
+    fast = c.catch_speed_max is not None and speed > c.catch_speed_max
+    return Rollout(None if fast else j + 1, (j + float(s_hit[j])) * c.dt, speed, fast, states)
 
 
 @dataclass(frozen=True)
@@ -181,6 +182,18 @@ class CatchScanner:
             if found is not None:
                 return found, results
         return None, results
+
+    def cheapest(self, x0: np.ndarray, steps_left: int | None = None,
+                 mode: str = "catch") -> tuple[Found | None, list[ProgramResult]]:
+        """The verified catch of lowest objective over every candidate pair (a full scan)."""
+        steps = self.max_steps if steps_left is None else int(steps_left)
+        results, best = [], None
+        for pair in self.candidates(x0, steps):
+            found, result = self.try_pair(x0, int(pair), mode)
+            results.append(result)
+            if found is not None and (best is None or result.objective < best.result.objective):
+                best = found
+        return best, results
 
 
 @functools.lru_cache(maxsize=16)

@@ -99,8 +99,8 @@ class ProgramResult:
     """Outcome of one catch program solve.
 
     ``ok``: solved; ``infeasible``: proved (or nearly) infeasible; neither: the solver failed.
-    ``t`` is the slack (distance beyond the plan radius), ``U`` (k, 3) the physical inputs
-    and ``X`` (k + 1, 8) the predicted states x(0..k), where ``ok``.
+    ``t`` is the slack (distance beyond the plan radius), ``U`` (k, 3) the physical inputs,
+    ``X`` (k + 1, 8) the predicted states x(0..k) and ``objective`` the cost, where ``ok``.
     """
 
     ok: bool
@@ -111,6 +111,7 @@ class ProgramResult:
     X: np.ndarray | None
     iterations: int
     solve_time: float
+    objective: float = np.inf
 
 
 class CatchProgram:
@@ -260,4 +261,4 @@ class CatchProgram:
         X = z[:self.n_x].reshape(self.k + 1, 8)
         U = np.clip(z[self.n_x:self.n_x + self.n_u].reshape(self.k, 3), self.model.u_min, self.model.u_max)
         return ProgramResult(True, False, str(r.status), max(0.0, float(z[-1])), U, X,
-                             int(r.iterations), elapsed)
+                             int(r.iterations), elapsed, float(r.obj_val))

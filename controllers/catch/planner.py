@@ -1,0 +1,150 @@
+"""Catch planning on the linear plant, one replanning step at a time (the intercept controller's core).
+
+Each step solves the same catch programs as the ceiling (:mod:`controllers.catch.linear`),
+with a cost among the catching plans (:class:`~controllers.catch.program.CatchCost`: the
+relative speed at contact, plus a small input weight):
+
+1. **Keep the catch.** With a catch planned at step k (fraction s), try (k - 1, s) first:
+   on the linear plant the rest of the previous plan is feasible there, so one solve a
+   step suffices and the planned catch happens (tested).
+2. **Scan** otherwise: catch steps k = 1..steps_left and fractions s in time order, pruned
+   by the reach box, in ``"catch"`` mode. ``selection="earliest"`` takes the first feasible
+   pair (the earliest catch); ``"cheapest"`` solves every candidate and takes the lowest
+   objective (the slowest contact; the default), at the cost of a full scan on the first
+   step. A scan that finds nothing is remembered: on the linear plant nothing becomes
+   catchable later while the state follows the prediction, so the scan is repeated only
+   when the state leaves it (noise, another plant, a new episode).
+3. **Closest approach** where no catch is feasible: the pair whose reach box comes nearest
+   (or the previous one, one step closer) in ``"closest"`` mode, which minimizes the
+   distance by which the segment point misses the radius.
+
+A solver failure (neither solved nor infeasible) returns the previous plan's next input,
+or clipped LQR without one, with status ``"fallback"``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ballcatch_env import LinearModel
+
+from ..lqr import PAPER_Q, PAPER_R, dlqr
+from .linear import SEGMENT_POINTS, CatchScanner, scanner_for
+from .program import CatchCost, ProgramResult, check_rules
+from .types import CatchPlan
+
+__all__ = ["SELECTIONS", "LinearCatchPlanner"]
+
+SELECTIONS = ("earliest", "cheapest")
+
+#: Deviation of the state from the prediction (any component, relative and absolute) beyond
+#: which a remembered "no catch" is scanned again; above the observation's float32 rounding.
+RESCAN_TOL = 1e-5
+
+
+class LinearCatchPlanner:
+    """Replanning catch planner for one episode on the linear model.
+
+    Parameters
+    ----------
+    model : LinearModel
+        ``env.unwrapped.model`` (linear plant).
+    rules : {"eq15", "free"}
+        The state constraints plans keep (the paper's eq. 15 by default).
+    segment_points : int
+        Fixed points per step's segment (see :mod:`controllers.catch.linear`).
+    cost : CatchCost, optional
+        Objective among catching plans; ``CatchCost()`` by default.
+    selection : {"earliest", "cheapest"}
+        Which feasible catch step a scan takes (module docstring).
+    """
+
+    def __init__(self, model: LinearModel, rules: str = "eq15", segment_points: int = SEGMENT_POINTS,
+                 cost: CatchCost | None = None, selection: str = "cheapest") -> None:
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+        self.selection = selection
+        if not isinstance(model, LinearModel) or model.config is None:
+            raise TypeError("model must be a LinearModel built by ballcatch_env.linear_model")
+        self.model = model
+        self.scanner: CatchScanner = scanner_for(model.config, check_rules(rules), segment_points,
+                                                 cost if cost is not None else CatchCost())
+        self._index = {pair: i for i, pair in enumerate(self.scanner.pairs)}
+        self._K = dlqr(model.A, model.B, PAPER_Q, PAPER_R)[1]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (a new episode)."""
+        self._catch_pair: int | None = None
+        self._closest_pair: int | None = None
+        self._no_catch_at: np.ndarray | None = None
+        self._plan_U: np.ndarray | None = None
+
+    def _shifted(self, pair: int | None) -> int | None:
+        """The pair one step closer: (k - 1, s), None once k reaches 1."""
+        if pair is None:
+            return None
+        k, s = self.scanner.pairs[pair]
+        return self._index.get((k - 1, s)) if k > 1 else None
+
+    def plan(self, x: np.ndarray, steps_left: int) -> CatchPlan:
+        """Plan from state ``x`` (8,) with ``steps_left`` (>= 1) steps left in the episode."""
+        x = np.asarray(x, dtype=np.float64)
+        steps_left = max(1, int(steps_left))
+        results: list[ProgramResult] = []
+        keep = self._shifted(self._catch_pair)
+        if keep is not None and self.scanner.pairs[keep][0] <= steps_left:
+            # "closest" second: a catch left exactly on the plan radius may miss it by the
+            # observation's float32 rounding, while still inside the catch radius.
+            for mode in ("catch", "closest"):
+                found, result = self.scanner.try_pair(x, keep, mode)
+                results.append(result)
+                if found is not None:
+                    return self._accept(found.pair, found.result, "catch", results)
+        known_none = self._no_catch_at is not None and np.allclose(x, self._no_catch_at, rtol=RESCAN_TOL,
+                                                                    atol=RESCAN_TOL)
+        if not known_none:
+            scan = self.scanner.earliest if self.selection == "earliest" else self.scanner.cheapest
+            found, scanned = scan(x, steps_left, "catch")
+            results += scanned
+            if found is not None:
+                return self._accept(found.pair, found.result, "catch", results)
+            if any(not (r.ok or r.infeasible) for r in scanned):
+                return self._fallback(x, results)
+        return self._closest(x, steps_left, results)
+
+    def _closest(self, x: np.ndarray, steps_left: int, results: list[ProgramResult]) -> CatchPlan:
+        pair = self._shifted(self._closest_pair)
+        if pair is None or self.scanner.pairs[pair][0] > steps_left:
+            bound = np.where(self.scanner.pair_k <= steps_left, self.scanner.distance_bound(x), np.inf)
+            pair = int(np.argmin(bound))
+        result = self.scanner.program(pair).solve(x, "closest")
+        self.scanner.solves += 1
+        results.append(result)
+        if not result.ok:
+            return self._fallback(x, results)
+        plan = self._accept(pair, result, "closest", results)
+        self._no_catch_at = result.X[1].copy()
+        return plan
+
+    def _accept(self, pair: int, result: ProgramResult, status: str,
+                results: list[ProgramResult]) -> CatchPlan:
+        self._catch_pair = pair if status == "catch" else None
+        self._closest_pair = pair if status == "closest" else None
+        self._no_catch_at = None
+        self._plan_U = result.U
+        k = self.scanner.pairs[pair][0]
+        return CatchPlan(result.U[0].copy(), k if status == "catch" else None, status,
+                         sum(r.solve_time for r in results), sum(r.iterations for r in results),
+                         result.X.copy())
+
+    def _fallback(self, x: np.ndarray, results: list[ProgramResult]) -> CatchPlan:
+        if self._plan_U is not None and len(self._plan_U) > 1:
+            self._plan_U = self._plan_U[1:]
+            u = self._plan_U[0].copy()
+        else:
+            self._plan_U = None
+            u = np.clip(self._K @ x, self.model.u_min, self.model.u_max)
+        self._catch_pair = self._closest_pair = self._no_catch_at = None
+        return CatchPlan(u, None, "fallback", sum(r.solve_time for r in results),
+                         sum(r.iterations for r in results), None)

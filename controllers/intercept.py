@@ -1,0 +1,239 @@
+"""InterceptMPC: a controller that plans the catch itself, over the time left in the episode.
+
+At each step it plans an input sequence, within the input box and the paper's state
+constraints (eq. 15), whose predicted segment point reaches the catch radius at a catch step
+it chooses, applies u(0) and replans. The planning is the ceiling's own catch program
+(:mod:`controllers.catch`): on the linear plant :class:`~controllers.catch.planner.LinearCatchPlanner`
+(earliest feasible catch step, lowest relative speed at contact among plans for it, the
+closest approach where no catch is feasible); on the nonlinear plant the thrust-direction
+planner ``controllers.intercept_nonlinear.NonlinearCatchPlanner``.
+
+Time. The episode is ``model.config.max_episode_steps`` long; the controller counts each
+row's steps since :meth:`reset` or since ``episode_start`` marked it (stable-baselines3's
+``evaluate_policy`` and the benchmark pass it). Without ``episode_start`` it infers a new
+episode where the observed position jumps away from the plan's one-step prediction by more
+than ``jump_tol`` (a reset does that), or once the count reaches the episode length. When a
+batch changes size (the benchmark drops finished episodes), each observation is matched to
+the row whose prediction it meets.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ballcatch_env import LinearModel
+
+from .base import Controller, as_states
+from .catch.linear import SEGMENT_POINTS
+from .catch.planner import LinearCatchPlanner
+from .catch.program import CatchCost, check_rules
+from .catch.types import CatchPlan
+
+__all__ = ["InterceptInfo", "InterceptMPC"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class InterceptInfo:
+    """What happened in one InterceptMPC step for one row.
+
+    ``status``: ``"catch"`` (a catching plan), ``"closest"`` (no catch feasible: closest
+    approach), ``"fallback"`` (the solver failed; ``fallback`` is True). ``catch_step``:
+    the planned catch step counted from now (None without a catch). ``steps_left``: the
+    steps the plan could use. ``episode_step``: the row's step count since its episode began.
+    """
+
+    status: str
+    catch_step: int | None
+    steps_left: int
+    episode_step: int
+    solve_time: float
+    iterations: int
+    fallback: bool
+
+
+@dataclass
+class _Row:
+    planner: Any
+    steps: int = 0
+    predicted: np.ndarray | None = None  # the plan's x(1), what the next observation should be
+
+
+def _nonlinear_planner(model: LinearModel, options: dict[str, Any]) -> Any:
+    try:
+        from .intercept_nonlinear import NonlinearCatchPlanner
+    except ImportError as exc:
+        raise NotImplementedError(
+            "InterceptMPC on the nonlinear plant needs controllers.intercept_nonlinear."
+            f"NonlinearCatchPlanner, which is not installed: {exc}") from None
+    return NonlinearCatchPlanner(model, **options)
+
+
+class InterceptMPC(Controller):
+    """Catch-planning MPC with the stable-baselines3 ``predict`` interface.
+
+    Parameters
+    ----------
+    model : LinearModel
+        ``env.unwrapped.model``; ``model.dynamics`` selects the planner (linear or nonlinear
+        plant), ``model.config`` gives the episode length, radius and ``catch_speed_max``.
+    rules : {"eq15", "free"}
+        State constraints the plans keep (linear planner).
+    segment_points : int
+        Fixed points per step's segment (linear planner).
+    cost : CatchCost, optional
+        Objective among the catching plans (linear planner).
+    selection : {"earliest", "cheapest"}
+        Which feasible catch step the linear planner takes when it scans.
+    jump_tol : float
+        Position jump (m) from the predicted next state that starts a new episode when
+        ``episode_start`` is not given.
+    **planner_options
+        Passed to the nonlinear planner.
+
+    Attributes
+    ----------
+    last_info : list of InterceptInfo
+        One record per row of the last ``predict``/``control`` call.
+    fallbacks : int
+        Steps whose solver failed, since construction.
+    """
+
+    def __init__(self, model: LinearModel, rules: str = "eq15", segment_points: int = SEGMENT_POINTS,
+                 cost: CatchCost | None = None, selection: str = "cheapest", jump_tol: float = 0.25,
+                 **planner_options: Any) -> None:
+        if not isinstance(model, LinearModel) or model.config is None:
+            raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
+        if isinstance(jump_tol, bool) or not isinstance(jump_tol, (int, float)) or not jump_tol > 0:
+            raise ValueError(f"jump_tol must be a positive number, got {jump_tol!r}")
+        self._args = dict(rules=check_rules(rules), segment_points=segment_points, cost=cost,
+                          selection=selection, jump_tol=float(jump_tol), **planner_options)
+        self.model = model
+        self.max_steps = model.config.max_episode_steps
+        self.jump_tol = float(jump_tol)
+        if model.dynamics == "nonlinear":
+            self._new_planner = lambda: _nonlinear_planner(model, planner_options)
+        else:
+            if planner_options:
+                raise TypeError(f"unknown option(s) for the linear planner: {sorted(planner_options)}")
+            self._new_planner = lambda: LinearCatchPlanner(model, rules, segment_points, cost, selection)
+        self._spare = [self._new_planner()]  # build (and fail) now, not in the env loop
+        self._rows: list[_Row] = []
+        self.last_info: list[InterceptInfo] = []
+        self.fallbacks = 0
+
+    # -------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict[str, Any]:
+        return {"model": self.model, "args": self._args}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["model"], **state["args"])
+
+    # -------------------------------------------------------------- episodes
+    def reset(self) -> None:
+        """Forget every row's plan and step count (warm starts included)."""
+        for row in self._rows:
+            row.planner.reset()
+            self._spare.append(row.planner)
+        self._rows = []
+
+    def _fresh(self) -> _Row:
+        planner = self._spare.pop() if self._spare else self._new_planner()
+        planner.reset()
+        return _Row(planner)
+
+    def _continues(self, row: _Row | None, x: np.ndarray) -> bool:
+        return (row is not None and row.predicted is not None and row.steps < self.max_steps
+                and float(np.max(np.abs(x[:3] - row.predicted[:3]))) <= self.jump_tol)
+
+    def _assign(self, states: np.ndarray, starts: np.ndarray) -> list[_Row]:
+        """Each observation's row: continued, matched by prediction, or a new episode."""
+        old = self._rows
+        if len(old) == len(states):
+            chosen: list[_Row | None] = list(old)
+        else:
+            pred = np.array([r.predicted[:3] if r.predicted is not None else np.full(3, np.inf) for r in old])
+            chosen = []
+            free = set(range(len(old)))
+            for x in states:
+                order = np.argsort(np.max(np.abs(pred - x[:3]), axis=1)) if len(old) else []
+                j = next((int(i) for i in order if int(i) in free), None)
+                chosen.append(old[j] if j is not None else None)
+                free.discard(j)
+        rows = []
+        for x, row, start in zip(states, chosen, starts):
+            if start or not self._continues(row, x):
+                if row is not None:
+                    self._spare.append(row.planner)
+                row = self._fresh()
+            rows.append(row)
+        used = {id(r) for r in rows}
+        self._spare += [r.planner for r in old if id(r) not in used and r.planner not in self._spare]
+        self._rows = rows
+        return rows
+
+    # -------------------------------------------------------------- control
+    def _plan_row(self, row: _Row, x: np.ndarray) -> tuple[np.ndarray, InterceptInfo]:
+        steps_left = max(1, self.max_steps - row.steps)
+        try:
+            plan: CatchPlan = row.planner.plan(x, steps_left)
+        except Exception as exc:  # noqa: BLE001 - a planner failure must not reach the env loop
+            logger.warning("intercept planner raised %r; falling back to zero rates and thrust", exc)
+            row.planner.reset()
+            plan = CatchPlan(np.clip(np.zeros(3), self.model.u_min, self.model.u_max), None, "fallback",
+                             0.0, 0, None)
+        fallback = plan.status == "fallback"
+        self.fallbacks += fallback
+        u = np.clip(np.asarray(plan.u0, dtype=np.float64), self.model.u_min, self.model.u_max)
+        if plan.predicted is not None and len(plan.predicted) > 1:
+            row.predicted = np.asarray(plan.predicted[1], dtype=np.float64)
+        else:
+            row.predicted = self.model.step(x, u)
+        info = InterceptInfo(plan.status, plan.catch_step, steps_left, row.steps, plan.solve_time,
+                             plan.iterations, fallback)
+        row.steps += 1
+        return u, info
+
+    def _control(self, states: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        rows = self._assign(states, starts)
+        out = np.empty((len(states), 3))
+        infos = []
+        for i, (row, x) in enumerate(zip(rows, states)):
+            out[i], info = self._plan_row(row, x)
+            infos.append(info)
+        self.last_info = infos
+        return out
+
+    def control_batch(self, x: np.ndarray) -> np.ndarray:
+        return self._control(x, np.zeros(len(x), dtype=bool))
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Normalized actions for observations (8,) -> (3,) or (n, 8) -> (n, 3).
+
+        ``episode_start`` (bool or (n,) bools) marks rows whose episode begins with this
+        observation. ``state`` and ``deterministic`` are accepted for stable-baselines3
+        compatibility (the controller is deterministic). Returns ``(actions, state)``.
+        """
+        states, batched = as_states(observation)
+        starts = np.zeros(len(states), dtype=bool)
+        if episode_start is not None:
+            try:
+                starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1)
+                                         if np.ndim(episode_start) else bool(episode_start),
+                                         (len(states),)).copy()
+            except ValueError:
+                raise ValueError(f"episode_start must be a bool or {len(states)} bools, "
+                                 f"got shape {np.shape(episode_start)}") from None
+        u = self._control(states, starts)
+        actions = np.clip(self.model.to_normalized(u), -1.0, 1.0).astype(np.float32)
+        return (actions if batched else actions[0]), state
+
+    def __repr__(self) -> str:
+        return (f"InterceptMPC(dynamics={self.model.dynamics!r}, rules={self._args['rules']!r}, "
+                f"episode={self.max_steps} steps)")
