@@ -149,6 +149,11 @@ class CatchScanner:
         keep = (self.distance_bound(x0) <= self.model.config.catch_radius) & (self.pair_k <= steps_left)
         return np.flatnonzero(keep)
 
+    def build_all(self) -> None:
+        """Build every program now (a controller should not build them inside the env loop)."""
+        for pair in range(len(self.pairs)):
+            self.program(pair)
+
     def program(self, pair: int) -> CatchProgram:
         if pair not in self._programs:
             k, s = self.pairs[pair]

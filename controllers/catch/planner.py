@@ -18,8 +18,10 @@ relative speed at contact, plus a small input weight):
    (or the previous one, one step closer) in ``"closest"`` mode, which minimizes the
    distance by which the segment point misses the radius.
 
-A solver failure (neither solved nor infeasible) returns the previous plan's next input,
-or clipped LQR without one, with status ``"fallback"``.
+A solve that fails in a scan (neither solved nor infeasible) counts as no catch there. When
+no closest-approach plan can be had either (solver failure, or a state from which the
+constraints cannot hold), the planner returns the previous plan's next input, or clipped
+LQR without one, with status ``"fallback"``.
 """
 
 from __future__ import annotations
@@ -69,6 +71,7 @@ class LinearCatchPlanner:
         self.model = model
         self.scanner: CatchScanner = scanner_for(model.config, check_rules(rules), segment_points,
                                                  cost if cost is not None else CatchCost())
+        self.scanner.build_all()
         self._index = {pair: i for i, pair in enumerate(self.scanner.pairs)}
         self._K = dlqr(model.A, model.B, PAPER_Q, PAPER_R)[1]
         self.reset()
@@ -109,23 +112,23 @@ class LinearCatchPlanner:
             results += scanned
             if found is not None:
                 return self._accept(found.pair, found.result, "catch", results)
-            if any(not (r.ok or r.infeasible) for r in scanned):
-                return self._fallback(x, results)
         return self._closest(x, steps_left, results)
 
     def _closest(self, x: np.ndarray, steps_left: int, results: list[ProgramResult]) -> CatchPlan:
-        pair = self._shifted(self._closest_pair)
-        if pair is None or self.scanner.pairs[pair][0] > steps_left:
-            bound = np.where(self.scanner.pair_k <= steps_left, self.scanner.distance_bound(x), np.inf)
-            pair = int(np.argmin(bound))
-        result = self.scanner.program(pair).solve(x, "closest")
-        self.scanner.solves += 1
-        results.append(result)
-        if not result.ok:
-            return self._fallback(x, results)
-        plan = self._accept(pair, result, "closest", results)
-        self._no_catch_at = result.X[1].copy()
-        return plan
+        """Closest approach: the previous pair one step on, else the nearest reach box."""
+        bound = np.where(self.scanner.pair_k <= steps_left, self.scanner.distance_bound(x), np.inf)
+        keep = self._shifted(self._closest_pair)
+        pairs = [keep] if keep is not None and self.scanner.pairs[keep][0] <= steps_left else []
+        pairs += [int(np.argmin(bound))]
+        for pair in pairs:
+            result = self.scanner.program(pair).solve(x, "closest")
+            self.scanner.solves += 1
+            results.append(result)
+            if result.ok:
+                plan = self._accept(pair, result, "closest", results)
+                self._no_catch_at = result.X[1].copy()
+                return plan
+        return self._fallback(x, results)
 
     def _accept(self, pair: int, result: ProgramResult, status: str,
                 results: list[ProgramResult]) -> CatchPlan:

@@ -19,7 +19,14 @@ KKT system; Clarabel solves it in well under a millisecond at k = 30):
 
 In ``"closest"`` mode the slack t measures how far the best plan stays outside the radius
 (t = 0: a catch); in ``"catch"`` mode t is pinned to 0 and infeasibility means no catch at
-(k, s). Only b changes with x0 and the mode, so each program is built once and then
+(k, s). A planner's closest-approach plan (a program with a cost, rules ``"eq15"``) also
+ends in a state from which eq. 15 can be kept afterwards: with c = g max(dt, tilt_max /
+w_max) the set |v_x + c theta| <= v_max, |theta| <= tilt_max (and its twin |v_y - c phi|
+<= v_max) is invariant under leveling at the full rate, so these rows at x(k) leave the
+next plan a feasible continuation whatever its horizon; without them a plan
+that misses could end at the tilt and speed bounds, where the next plan has no feasible
+continuation. (These rows are off in ``"catch"`` mode and absent from the ceiling's
+programs, whose test stays exact.) Only b changes with x0 and the mode, so each program is built once and then
 updated (``DefaultSolver.update(b=...)``).
 """
 
@@ -42,6 +49,7 @@ __all__ = ["CatchCost", "CatchProgram", "ProgramResult", "RADIUS_MARGIN", "check
 #: the same margin.
 RADIUS_MARGIN = 2e-6
 _T_CAP_CLOSEST = 1e3  # "no cap" for the slack t in closest mode (m); far beyond any distance
+_OFF = 1e6  # right-hand side of a row switched off (m/s)
 
 
 def check_rules(rules: str) -> str:
@@ -81,14 +89,18 @@ class CatchCost:
     ``speed_weight`` |v(k-1)|^2 (the relative speed at contact, what the env reports) plus
     ``input_weight`` times the squared normalized inputs (u / action_scale), which makes
     the optimum unique. ``distance_weight`` prices the slack t in ``"closest"`` mode.
+    ``stage_margin`` tightens the rows on x(j) by j times it (state bounds, and at the catch
+    step the radius and speed cap), so that replanning one step later from a state off the
+    prediction by the float32 rounding of observations and actions stays feasible.
     """
 
     speed_weight: float = 1.0
     input_weight: float = 1e-3
     distance_weight: float = 1e3
+    stage_margin: float = 1e-5
 
     def __post_init__(self) -> None:
-        for name in ("speed_weight", "input_weight", "distance_weight"):
+        for name in ("speed_weight", "input_weight", "distance_weight", "stage_margin"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -143,7 +155,8 @@ class CatchProgram:
         self.model, self.k, self.s, self.rules, self.cost = model, int(k), float(s), rules, cost
         self.n_x, self.n_u = 8 * (self.k + 1), 3 * self.k
         self.n_var = self.n_x + self.n_u + 1
-        A, b, cones, self._i_cap = self._constraints(clarabel)
+        self.viable = cost is not None and rules == "eq15"
+        A, b, cones = self._constraints(clarabel)
         self._b = b
         settings = clarabel.DefaultSettings()
         settings.verbose = False
@@ -166,22 +179,33 @@ class CatchProgram:
     def _iu(self, j: int) -> slice:
         return slice(self.n_x + 3 * j, self.n_x + 3 * j + 3)
 
-    def _constraints(self, clarabel) -> tuple[sp.csc_matrix, np.ndarray, list, int]:
-        model, k, nv = self.model, self.k, self.n_var
-        it = nv - 1
-        eq = sp.lil_matrix((8 * (k + 1), nv))
+    def _margin(self, j: int) -> float:
+        """Tightening of the rows on x(j): grows with j, so the rest of a plan, replanned one
+        step later from a slightly perturbed state (float32 observations), is still feasible
+        under the looser margin its rows then get."""
+        return 0.0 if self.cost is None else j * self.cost.stage_margin
+
+    def _dynamics_rows(self) -> sp.csc_matrix:
+        """x(0) = x0 and x(j+1) - A x(j) - B u(j) = 0 (zero cone; b = [x0, 0])."""
+        eq = sp.lil_matrix((8 * (self.k + 1), self.n_var))
         eq[0:8, self._ix(0)] = np.eye(8)
-        for j in range(k):
+        for j in range(self.k):
             r = slice(8 * (j + 1), 8 * (j + 2))
             eq[r, self._ix(j + 1)] = np.eye(8)
-            eq[r, self._ix(j)] = -model.A
-            eq[r, self._iu(j)] = -model.B
-        rows, rhs = [], []  # nonnegative cone: row z <= rhs, one variable per row
+            eq[r, self._ix(j)] = -self.model.A
+            eq[r, self._iu(j)] = -self.model.B
+        return eq.tocsc()
 
-        def bound(index: int, sign: float, value: float) -> None:
+    def _bound_rows(self) -> tuple[sp.csc_matrix, list[float]]:
+        """Input box, state box, 0 <= t <= t_cap (and the viability rows): rows z <= rhs."""
+        model, k = self.model, self.k
+        index, sign, rhs = [], [], []
+
+        def bound(i: int, sg: float, value: float) -> None:
             if np.isfinite(value):
-                rows.append((index, sign))
-                rhs.append(sign * value)
+                index.append(i)
+                sign.append(sg)
+                rhs.append(sg * value)
 
         for j in range(k):
             for i in range(3):
@@ -191,24 +215,40 @@ class CatchProgram:
         for j in range(1, k + 1):
             low, high = (lo_k, hi_k) if j == k else (lo, hi)
             for i in range(8):
-                bound(8 * j + i, 1.0, high[i])
-                bound(8 * j + i, -1.0, low[i])
-        bound(it, -1.0, 0.0)
-        i_cap = 8 * (k + 1) + len(rows)
-        rows.append((it, 1.0))
-        rhs.append(0.0)
-        nn = sp.csc_matrix((np.array([sg for _, sg in rows]), ([r for r in range(len(rows))],
-                                                               [ix for ix, _ in rows])),
-                           shape=(len(rows), nv))
-        socs = [self._catch_cone(it)]
-        c = model.config
-        if c.catch_speed_max is not None:
-            socs.append(self._speed_cone(c.catch_speed_max))
-        A = sp.vstack([eq.tocsc(), nn] + [m for m, _ in socs]).tocsc()
-        b = np.concatenate([np.zeros(8 * (k + 1)), np.array(rhs)] + [v for _, v in socs])
-        cones = [clarabel.ZeroConeT(8 * (k + 1)), clarabel.NonnegativeConeT(len(rows))]
+                bound(8 * j + i, 1.0, high[i] - self._margin(j))
+                bound(8 * j + i, -1.0, low[i] + self._margin(j))
+        bound(self.n_var - 1, -1.0, 0.0)
+        self._i_cap = 8 * (k + 1) + len(rhs)
+        bound(self.n_var - 1, 1.0, 0.0)
+        rows = sp.csc_matrix((sign, (np.arange(len(sign)), index)), shape=(len(sign), self.n_var))
+        if self.viable:
+            self._i_viable = 8 * (k + 1) + len(rhs)
+            rows = sp.vstack([rows, self._viability_rows()]).tocsc()
+            rhs += [_OFF] * 4
+        return rows, rhs
+
+    def _constraints(self, clarabel) -> tuple[sp.csc_matrix, np.ndarray, list]:
+        nn, rhs = self._bound_rows()
+        socs = [self._catch_cone(self.n_var - 1)]
+        if self.model.config.catch_speed_max is not None:
+            socs.append(self._speed_cone(self.model.config.catch_speed_max))
+        A = sp.vstack([self._dynamics_rows(), nn] + [m for m, _ in socs]).tocsc()
+        b = np.concatenate([np.zeros(8 * (self.k + 1)), np.array(rhs)] + [v for _, v in socs])
+        cones = [clarabel.ZeroConeT(8 * (self.k + 1)), clarabel.NonnegativeConeT(len(rhs))]
         cones += [clarabel.SecondOrderConeT(4) for _ in socs]
-        return A, b, cones, i_cap
+        return A, b, cones
+
+    def _viability_rows(self) -> sp.csc_matrix:
+        """+-(v_x + c theta) and +-(v_y - c phi) at x(k) (module docstring)."""
+        m = self.model
+        rate = min(m.u_max[1], -m.u_min[1], m.u_max[2], -m.u_min[2])
+        c = m.gravity * max(m.dt, m.x_max[6] / rate)
+        rows = sp.lil_matrix((4, self.n_var))
+        base = 8 * self.k
+        for r, (sign, v, a, ca) in enumerate(((1, 3, 6, c), (-1, 3, 6, c), (1, 4, 7, -c), (-1, 4, 7, -c))):
+            rows[r, base + v] = sign
+            rows[r, base + a] = sign * ca
+        return rows.tocsc()
 
     def _catch_cone(self, it: int) -> tuple[sp.csc_matrix, np.ndarray]:
         """(r_plan + t, q) in the cone, as b - A z: q = p(k-1) + s dt v(k-1)."""
@@ -218,7 +258,7 @@ class CatchProgram:
         for i in range(3):
             m[1 + i, base + i] = -1.0
             m[1 + i, base + 3 + i] = -self.s * self.model.dt
-        r_plan = self.model.config.catch_radius - RADIUS_MARGIN
+        r_plan = self.model.config.catch_radius - RADIUS_MARGIN - self._margin(self.k)
         return m.tocsc(), np.array([r_plan, 0.0, 0.0, 0.0])
 
     def _speed_cone(self, speed_max: float) -> tuple[sp.csc_matrix, np.ndarray]:
@@ -227,7 +267,7 @@ class CatchProgram:
         base = 8 * (self.k - 1) + 3
         for i in range(3):
             m[1 + i, base + i] = -1.0
-        return m.tocsc(), np.array([speed_max - RADIUS_MARGIN, 0.0, 0.0, 0.0])
+        return m.tocsc(), np.array([speed_max - RADIUS_MARGIN - self._margin(self.k), 0.0, 0.0, 0.0])
 
     def _objective(self) -> tuple[sp.csc_matrix, np.ndarray]:
         q = np.zeros(self.n_var)
@@ -249,6 +289,9 @@ class CatchProgram:
             raise ValueError(f"mode must be 'catch' or 'closest', got {mode!r}")
         self._b[0:8] = x0
         self._b[self._i_cap] = 0.0 if mode == "catch" else _T_CAP_CLOSEST
+        if self.viable:
+            self._b[self._i_viable:self._i_viable + 4] = (
+                _OFF if mode == "catch" else self.model.x_max[3] - self._margin(self.k))
         self.solver.update(b=self._b)
         t0 = time.perf_counter()
         r = self.solver.solve()
