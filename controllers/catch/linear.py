@@ -4,10 +4,12 @@ For each catch step k (1..K) and each fixed fraction s of that step's segment, o
 :class:`~controllers.catch.program.CatchProgram` decides whether an admissible input
 sequence brings the segment point within the radius. Feasibility is not monotone in k, so
 the scan goes through k (and s) in time order; the first feasible pair is the earliest
-catch. A cheap necessary condition prunes most pairs before any solve: under the input box
-alone the three axes of the linear model are decoupled, so the reachable set of the
-segment point is a box, computed in closed form; if that box stays farther than the radius
-from the origin, no solve is needed.
+catch. A cheap necessary condition prunes most pairs before any solve: the three axes of the
+linear model are decoupled, so the segment point's reachable set lies in a box; two outer
+boxes are computed in closed form, the exact one under the input box alone and one by
+interval arithmetic along each axis's chain (tilt, speed, position) with the state bounds
+applied at every step (what makes the tilt bound of eq. 15 prune); if either box stays
+farther than the radius from the origin, no solve is needed.
 
 How the test can differ from the env's continuous one: the env catches when *some* point of
 a step's segment is within the radius; the programs test the fixed points s in
@@ -26,7 +28,7 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_step, segment_approach
 
-from .program import CatchCost, CatchProgram, ProgramResult, check_rules
+from .program import CatchCost, CatchProgram, ProgramResult, check_rules, state_bounds
 from .types import Catchability
 
 __all__ = ["SEGMENT_POINTS", "CatchScanner", "Found", "Rollout", "linear_catchability", "rollout",
@@ -116,6 +118,8 @@ class CatchScanner:
         self.pair_k = np.array([k for k, _ in self.pairs])
         self._programs: dict[int, CatchProgram] = {}
         self._box_map, self._box_lo, self._box_hi = self._reach_boxes()
+        self.pair_s = np.array([s for _, s in self.pairs])
+        self._lo, self._hi = state_bounds(model, rules)[:2]
         self.solves = 0
 
     def _reach_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,10 +142,39 @@ class CatchScanner:
             hi.append(np.maximum(D * umin, D * umax).sum(axis=1))
         return np.array(maps), np.array(lo), np.array(hi)
 
+    def _chain_boxes(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per pair, an outer box of q by interval arithmetic along the axes' chains.
+
+        Per axis (x, y, z) the velocity increment of step j is g dt theta(j), -g dt phi(j) and
+        dt f(j); the angles move at most dt w_max a step. Every state's interval is cut to
+        the rule set's bounds from x(1) on (q involves x(0..k-1), all under those bounds).
+        """
+        m, K, lo, hi = self.model, self.max_steps, self._lo, self._hi
+        gdt, dt = m.gravity * m.dt, m.dt
+        ang_lo, ang_hi = x0[6:8].copy(), x0[6:8].copy()
+        v_lo, v_hi, p_lo, p_hi = x0[3:6].copy(), x0[3:6].copy(), x0[0:3].copy(), x0[0:3].copy()
+        out_p_lo, out_p_hi, out_v_lo, out_v_hi = [p_lo], [p_hi], [v_lo], [v_hi]
+        for _ in range(K - 1):
+            dv_lo = np.array([gdt * ang_lo[0], -gdt * ang_hi[1], dt * m.u_min[0]])
+            dv_hi = np.array([gdt * ang_hi[0], -gdt * ang_lo[1], dt * m.u_max[0]])
+            p_lo, p_hi = np.maximum(p_lo + dt * v_lo, lo[0:3]), np.minimum(p_hi + dt * v_hi, hi[0:3])
+            v_lo, v_hi = np.maximum(v_lo + dv_lo, lo[3:6]), np.minimum(v_hi + dv_hi, hi[3:6])
+            ang_lo = np.maximum(ang_lo + dt * m.u_min[1:3], lo[6:8])
+            ang_hi = np.minimum(ang_hi + dt * m.u_max[1:3], hi[6:8])
+            out_p_lo.append(p_lo), out_p_hi.append(p_hi), out_v_lo.append(v_lo), out_v_hi.append(v_hi)
+        j = self.pair_k - 1
+        sdt = (self.pair_s * dt)[:, None]
+        q_lo = np.array(out_p_lo)[j] + sdt * np.array(out_v_lo)[j]
+        q_hi = np.array(out_p_hi)[j] + sdt * np.array(out_v_hi)[j]
+        return q_lo, q_hi
+
     def distance_bound(self, x0: np.ndarray) -> np.ndarray:
         """Per pair, a lower bound on the distance its segment point can reach (m)."""
-        center = self._box_map @ np.asarray(x0, dtype=np.float64)
-        gap = np.maximum(np.maximum(center + self._box_lo, -(center + self._box_hi)), 0.0)
+        x0 = np.asarray(x0, dtype=np.float64)
+        center = self._box_map @ x0
+        q_lo, q_hi = self._chain_boxes(x0)
+        q_lo, q_hi = np.maximum(q_lo, center + self._box_lo), np.minimum(q_hi, center + self._box_hi)
+        gap = np.maximum(np.maximum(q_lo, -q_hi), 0.0)
         return np.sqrt((gap * gap).sum(axis=1))
 
     def candidates(self, x0: np.ndarray, steps_left: int) -> np.ndarray:
@@ -187,18 +220,6 @@ class CatchScanner:
             if found is not None:
                 return found, results
         return None, results
-
-    def cheapest(self, x0: np.ndarray, steps_left: int | None = None,
-                 mode: str = "catch") -> tuple[Found | None, list[ProgramResult]]:
-        """The verified catch of lowest objective over every candidate pair (a full scan)."""
-        steps = self.max_steps if steps_left is None else int(steps_left)
-        results, best = [], None
-        for pair in self.candidates(x0, steps):
-            found, result = self.try_pair(x0, int(pair), mode)
-            results.append(result)
-            if found is not None and (best is None or result.objective < best.result.objective):
-                best = found
-        return best, results
 
 
 @functools.lru_cache(maxsize=16)

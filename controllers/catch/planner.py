@@ -8,10 +8,12 @@ relative speed at contact, plus a small input weight):
    on the linear plant the rest of the previous plan is feasible there, so one solve a
    step suffices and the planned catch happens (tested).
 2. **Scan** otherwise: catch steps k = 1..steps_left and fractions s in time order, pruned
-   by the reach box, in ``"catch"`` mode. ``selection="earliest"`` takes the first feasible
-   pair (the earliest catch); ``"cheapest"`` solves every candidate and takes the lowest
-   objective (the slowest contact; the default), at the cost of a full scan on the first
-   step. A scan that finds nothing is remembered: on the linear plant nothing becomes
+   by the reach box, in ``"catch"`` mode, up to the first feasible pair (the earliest
+   catch). With ``selection="cheapest"`` (the default) the planner then also tries, on
+   each step, up to ``EXPLORE_PER_STEP`` of the later candidate pairs and switches to one
+   whose plan has a lower objective (a slower contact): the full comparison is spread over
+   the steps before the catch instead of stalling the first. A scan that finds nothing is
+   remembered: on the linear plant nothing becomes
    catchable later while the state follows the prediction, so the scan is repeated only
    when the state leaves it (noise, another plant, a new episode).
 3. **Closest approach** where no catch is feasible: the pair whose reach box comes nearest
@@ -31,7 +33,7 @@ import numpy as np
 from ballcatch_env import LinearModel
 
 from ..lqr import PAPER_Q, PAPER_R, dlqr
-from .linear import SEGMENT_POINTS, CatchScanner, scanner_for
+from .linear import SEGMENT_POINTS, CatchScanner, Found, scanner_for
 from .program import CatchCost, ProgramResult, check_rules
 from .types import CatchPlan
 
@@ -42,6 +44,8 @@ SELECTIONS = ("earliest", "cheapest")
 #: Deviation of the state from the prediction (any component, relative and absolute) beyond
 #: which a remembered "no catch" is scanned again; above the observation's float32 rounding.
 RESCAN_TOL = 1e-5
+#: Later catch pairs a "cheapest" planner tries per step, besides keeping its plan.
+EXPLORE_PER_STEP = 1
 
 
 class LinearCatchPlanner:
@@ -82,6 +86,7 @@ class LinearCatchPlanner:
         self._closest_pair: int | None = None
         self._no_catch_at: np.ndarray | None = None
         self._plan_U: np.ndarray | None = None
+        self._queue: list[int] = []  # later catch pairs still to try ("cheapest")
 
     def _shifted(self, pair: int | None) -> int | None:
         """The pair one step closer: (k - 1, s), None once k reaches 1."""
@@ -95,32 +100,57 @@ class LinearCatchPlanner:
         x = np.asarray(x, dtype=np.float64)
         steps_left = max(1, int(steps_left))
         results: list[ProgramResult] = []
-        keep = self._shifted(self._catch_pair)
-        if keep is not None and self.scanner.pairs[keep][0] <= steps_left:
-            # "closest" second: a catch left exactly on the plan radius may miss it by the
-            # observation's float32 rounding, while still inside the catch radius.
-            for mode in ("catch", "closest"):
-                found, result = self.scanner.try_pair(x, keep, mode)
-                results.append(result)
-                if found is not None:
-                    return self._accept(found.pair, found.result, "catch", results)
+        self._queue = [q for q in (self._shifted(p) for p in self._queue) if q is not None]
+        found = self._keep(x, steps_left, results)
         known_none = self._no_catch_at is not None and np.allclose(x, self._no_catch_at, rtol=RESCAN_TOL,
                                                                     atol=RESCAN_TOL)
-        if not known_none:
-            scan = self.scanner.earliest if self.selection == "earliest" else self.scanner.cheapest
-            found, scanned = scan(x, steps_left, "catch")
+        if found is None and not known_none:
+            found, scanned = self.scanner.earliest(x, steps_left, "catch")
             results += scanned
-            if found is not None:
-                return self._accept(found.pair, found.result, "catch", results)
+            if found is not None and self.selection == "cheapest":
+                self._queue = [int(p) for p in self.scanner.candidates(x, steps_left) if p > found.pair]
+        if found is not None and self.selection == "cheapest":
+            found = self._explore(x, steps_left, found, results)
+        if found is not None:
+            return self._accept(found.pair, found.result, "catch", results)
         return self._closest(x, steps_left, results)
+
+    def _keep(self, x: np.ndarray, steps_left: int, results: list[ProgramResult]) -> Found | None:
+        """The planned catch, one step on (feasible on the linear plant: the plan's rest)."""
+        keep = self._shifted(self._catch_pair)
+        if keep is None or self.scanner.pairs[keep][0] > steps_left:
+            return None
+        # "closest" second: a catch left on the plan radius may miss it by the float32
+        # rounding of observations and actions, while still inside the catch radius.
+        for mode in ("catch", "closest"):
+            found, result = self.scanner.try_pair(x, keep, mode)
+            results.append(result)
+            if found is not None:
+                return found
+        return None
+
+    def _explore(self, x: np.ndarray, steps_left: int, best: Found, results: list[ProgramResult]) -> Found:
+        """Try up to EXPLORE_PER_STEP later catch pairs; switch to one with a lower objective."""
+        tried = 0
+        while self._queue and tried < EXPLORE_PER_STEP:
+            pair = self._queue.pop(0)
+            if self.scanner.pairs[pair][0] > steps_left:
+                continue
+            tried += 1
+            found, result = self.scanner.try_pair(x, pair, "catch")
+            results.append(result)
+            if found is not None and result.objective < best.result.objective:
+                best = found
+        return best
 
     def _closest(self, x: np.ndarray, steps_left: int, results: list[ProgramResult]) -> CatchPlan:
         """Closest approach: the previous pair one step on, else the nearest reach box."""
-        bound = np.where(self.scanner.pair_k <= steps_left, self.scanner.distance_bound(x), np.inf)
         keep = self._shifted(self._closest_pair)
         pairs = [keep] if keep is not None and self.scanner.pairs[keep][0] <= steps_left else []
-        pairs += [int(np.argmin(bound))]
-        for pair in pairs:
+        for pair in pairs + [None]:
+            if pair is None:  # the nearest reach box, computed only when needed
+                bound = np.where(self.scanner.pair_k <= steps_left, self.scanner.distance_bound(x), np.inf)
+                pair = int(np.argmin(bound))
             result = self.scanner.program(pair).solve(x, "closest")
             self.scanner.solves += 1
             results.append(result)
