@@ -11,11 +11,11 @@ relative speed at contact, plus a small input weight):
    by the reach box, in ``"catch"`` mode, up to the first feasible pair (the earliest
    catch). With ``selection="cheapest"`` (the default) the planner then also tries, on
    each step, up to ``EXPLORE_PER_STEP`` of the later candidate pairs and switches to one
-   whose plan has a lower objective (a slower contact): the full comparison is spread over
-   the steps before the catch instead of stalling the first. A scan that finds nothing is
-   remembered: on the linear plant nothing becomes
-   catchable later while the state follows the prediction, so the scan is repeated only
-   when the state leaves it (noise, another plant, a new episode).
+   whose plan has a lower objective (a slower contact), latest first (later catches tend
+   to be slower): the full comparison is spread over the steps before the catch instead
+   of stalling the first. A scan that finds nothing is remembered: on the linear plant
+   nothing becomes catchable later while the state follows the prediction, so the scan
+   is repeated only when the state leaves it (noise, another plant, a new episode).
 3. **Closest approach** where no catch is feasible: the pair whose reach box comes nearest
    (or the previous one, one step closer) in ``"closest"`` mode, which minimizes the
    distance by which the segment point misses the radius.
@@ -108,7 +108,7 @@ class LinearCatchPlanner:
             found, scanned = self.scanner.earliest(x, steps_left, "catch")
             results += scanned
             if found is not None and self.selection == "cheapest":
-                self._queue = [int(p) for p in self.scanner.candidates(x, steps_left) if p > found.pair]
+                self._queue = [int(p) for p in self.scanner.candidates(x, steps_left) if p > found.pair][::-1]
         if found is not None and self.selection == "cheapest":
             found = self._explore(x, steps_left, found, results)
         if found is not None:
