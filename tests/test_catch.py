@@ -107,11 +107,13 @@ def test_returned_inputs_catch_in_the_env():
         if not r.catchable:
             continue
         obs, _ = env.reset(options=dict(zip(("p_z0", "p_x0", "v_bz"), cell)))
-        for j, u in enumerate(r.inputs):
+        steps = 0
+        for u in r.inputs:
             obs, _, term, trunc, info = env.step(env.model.to_normalized(u).astype(np.float32))
+            steps += 1
             if term or trunc:
                 break
-        assert info["is_success"] and j == len(r.inputs) - 1
+        assert info["is_success"] and steps == len(r.inputs)
         assert info["constraint_violations"] == 0
         assert info["catch_time"] == pytest.approx(r.earliest_catch_time, abs=1e-6)
         caught += 1

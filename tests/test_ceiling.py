@@ -65,7 +65,8 @@ def test_grid_csv_cache_and_resume(tmp_path, monkeypatch):
     for row, cell in zip(typed[:18], parse_grid(SMALL).cells):
         direct = catchable(CONFIG, *cell)
         assert (row["p_z0"], row["p_x0"], row["v_bz"]) == cell and row["rules"] == "eq15"
-        assert row["catchable"] == direct.catchable and row["earliest_catch_time"] == direct.earliest_catch_time
+        assert row["catchable"] == direct.catchable
+        assert row["earliest_catch_time"] == direct.earliest_catch_time
     calls = []
     monkeypatch.setattr(cells_module, "_compute_chunk", lambda *a: calls.append(a) or [])
     again = compute_ceiling(tmp_path, grid=SMALL, rules=["eq15", "free"], env_kwargs={"p_y0_range": (0, 0)},

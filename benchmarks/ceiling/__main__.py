@@ -25,10 +25,9 @@ __all__ = ["build_parser", "cli", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ballcatch-ceiling",
-                                description="Which cells of the success map can be caught at all "
-                                            "(exact on the linear plant, an upper bound on the nonlinear one).")
-    p.add_argument("--grid", default="paper", help="preset (default, paper) or 'p_z0=A:B:N,p_x0=...,v_bz=...'")
+    p = argparse.ArgumentParser(prog="ballcatch-ceiling", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--grid", default="paper", help="preset (default, paper) or 'p_z0=A:B:N,...'")
     p.add_argument("--dynamics", default="linear", help="plant(s): linear, nonlinear or linear,nonlinear")
     p.add_argument("--rules", default="eq15,free", help="rule set(s): eq15, free or eq15,free")
     p.add_argument("--seed", type=int, default=0, help="base seed, as the benchmark's (default 0)")
