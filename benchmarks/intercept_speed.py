@@ -6,7 +6,7 @@ Runs one episode per grid cell (every ``--every``-th cell, p_y0 = 0, linear plan
 prints the median and p95 per step of: ``predict`` (what the env loop pays), the bare
 Clarabel solves inside it (``last_info[0].solve_time``, the sum of the solves the step
 needed) and the number of solves; then the same split by step kind (steps that kept the
-planned catch, scans, closest approach). Goal: predict median <= 3 ms, p95 <= 10 ms.
+planned catch, scans, closest approach), and the catches and their mean speed. Goal: predict median <= 3 ms, p95 <= 10 ms.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from .grid import parse_grid
 def run(grid: str, every: int, selection: str) -> dict[str, np.ndarray]:
     env = BallCatchEnv(p_y0_range=(0.0, 0.0))
     ctrl = InterceptMPC(env.model, selection=selection)
-    rec: dict[str, list] = {"predict": [], "solve": [], "kind": [], "caught": []}
+    rec: dict[str, list] = {"predict": [], "solve": [], "kind": [], "caught": [], "speed": []}
     for z, x, v in parse_grid(grid).cells[::every]:
         obs, _ = env.reset(seed=0, options={"p_z0": z, "p_x0": x, "v_bz": v})
         ctrl.reset()
@@ -40,6 +40,8 @@ def run(grid: str, every: int, selection: str) -> dict[str, np.ndarray]:
             obs, _, term, trunc, info = env.step(action)
             done = term or trunc
         rec["caught"].append(bool(info.get("is_success")) and info["constraint_violations"] == 0)
+        if info.get("is_success"):
+            rec["speed"].append(info["catch_speed"])
     return {k: np.array(v) for k, v in rec.items()}
 
 
@@ -56,7 +58,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     r = run(args.grid, args.every, args.selection)
     print(f"InterceptMPC ({args.selection}), {args.grid} grid every {args.every}th cell: "
-          f"{len(r['caught'])} episodes, {int(r['caught'].sum())} caught within eq. 15")
+          f"{len(r['caught'])} episodes, {int(r['caught'].sum())} caught within eq. 15, mean catch speed "
+          f"{r['speed'].mean():.2f} m/s")
     print(f"  {'':34s} {'steps':>6s} {'median ms':>10s} {'p95 ms':>10s} {'max ms':>10s}")
     print(_line("predict (all steps)", r["predict"]))
     print(_line("bare solves inside (all steps)", r["solve"]))
