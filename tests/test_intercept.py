@@ -3,6 +3,7 @@ prediction, fallbacks, the predict interface, pickling, determinism, episode tra
 
 from __future__ import annotations
 
+import importlib.util
 import pickle
 
 import numpy as np
@@ -152,3 +153,22 @@ def test_mpc_reset_clears_the_daqp_warm_start(env):
     assert mpc._hard._start is not None
     mpc.reset()
     assert mpc._hard._start is None
+
+
+def test_catch_speed_cap_is_honoured_in_closed_loop():
+    env = BallCatchEnv(**ENV_KW, catch_speed_max=2.5)
+    ctrl = InterceptMPC(env.model)
+    caught = 0
+    for cell in CELLS:
+        info, records, _ = episode(env, ctrl, cell)
+        if info["is_success"]:
+            caught += 1
+            assert info["catch_speed"] <= 2.5
+    assert caught >= 3
+
+
+@pytest.mark.skipif(importlib.util.find_spec("controllers.intercept_nonlinear") is not None,
+                    reason="the nonlinear planner is installed")
+def test_nonlinear_plant_without_its_planner_is_a_clear_error():
+    with pytest.raises(NotImplementedError, match="intercept_nonlinear"):
+        InterceptMPC(linear_model(BallCatchConfig(dynamics="nonlinear")))
