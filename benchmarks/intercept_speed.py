@@ -5,8 +5,8 @@
 Runs one episode per grid cell (every ``--every``-th cell, p_y0 = 0, linear plant) and
 prints the median and p95 per step of: ``predict`` (what the env loop pays), the bare
 Clarabel solves inside it (``last_info[0].solve_time``, the sum of the solves the step
-needed) and the number of solves; then the same split by step kind (steps that kept the
-planned catch, scans, closest approach), and the catches and their mean speed. Goal: predict median <= 3 ms, p95 <= 10 ms.
+needed); then the same split by step kind (catch or closest approach, first step or not),
+and the catches and their mean speed. Goal: predict median <= 3 ms, p95 <= 10 ms.
 """
 
 from __future__ import annotations

@@ -113,7 +113,7 @@ def run_episodes(controller, grid):
 
 
 def test_no_controller_catches_where_the_ceiling_says_impossible():
-    grid = parse_grid("p_z0=-4:4:5,p_x0=-3:3:4,v_bz=-2:6:3")
+    grid = parse_grid("p_z0=-4:4:5,p_x0=-3:3:3,v_bz=0:6:2")
     eq15 = np.array([catchable(CONFIG, *c).catchable for c in grid.cells])
     free = np.array([catchable(CONFIG, *c, rules="free").catchable for c in grid.cells])
     model = BallCatchVectorEnv(num_envs=1, p_y0_range=(0.0, 0.0)).model

@@ -111,12 +111,13 @@ def _config_json(config: BallCatchConfig) -> str:
 
 
 def _check(grid: Grid, dynamics: Sequence[str], rules: Sequence[str], seed: int, workers: int,
-           chunk_cells: int) -> None:
+           chunk_cells: int, episodes_per_cell: int) -> None:
     for name, values, allowed in (("dynamics", dynamics, DYNAMICS), ("rules", rules, RULE_SETS)):
         if isinstance(values, str) or not values or any(v not in allowed for v in values) \
                 or len(set(values)) != len(values):
             raise ValueError(f"{name} must be distinct values from {allowed}, got {values!r}")
-    for name, value, low in (("seed", seed, 0), ("workers", workers, 1), ("chunk_cells", chunk_cells, 1)):
+    for name, value, low in (("seed", seed, 0), ("workers", workers, 1), ("chunk_cells", chunk_cells, 1),
+                             ("episodes_per_cell", episodes_per_cell, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if not isinstance(grid, Grid):
@@ -145,7 +146,7 @@ def compute_ceiling(out: str | Path, grid: str | Grid = "paper", dynamics: Seque
     grid = parse_grid(grid) if isinstance(grid, str) else grid
     dynamics, rules = list(dynamics), list(rules)
     workers = max(1, min(2, os.cpu_count() or 1)) if workers is None else workers
-    _check(grid, dynamics, rules, seed, workers, chunk_cells)
+    _check(grid, dynamics, rules, seed, workers, chunk_cells, episodes_per_cell)
     env_kwargs = dict(env_kwargs or {})
     if "dynamics" in env_kwargs:
         raise ValueError("give the plant with dynamics=..., not in env_kwargs")
