@@ -31,8 +31,8 @@ from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_ste
 from .program import CatchCost, CatchProgram, ProgramResult, check_rules, state_bounds
 from .types import Catchability
 
-__all__ = ["SEGMENT_POINTS", "CatchScanner", "Found", "Rollout", "linear_catchability", "rollout",
-           "scanner_for"]
+__all__ = ["SEGMENT_POINTS", "CatchScanner", "Found", "Rollout", "first_contact", "linear_catchability",
+           "rollout", "scanner_for"]
 
 #: Fixed points per segment: s in {1/4, 1/2, 3/4, 1}.
 SEGMENT_POINTS = 4
@@ -65,7 +65,12 @@ def rollout(model: LinearModel, x0: np.ndarray, U: np.ndarray) -> Rollout:
     for u in np.asarray(U, dtype=np.float64):
         x = linear_step(x, u.reshape(3, 1), c.dt, c.gravity)
         columns.append(x)
-    S = np.hstack(columns)
+    return first_contact(model, np.hstack(columns))
+
+
+def first_contact(model: LinearModel, S: np.ndarray) -> Rollout:
+    """The env's contact and failure tests along states ``S`` (8, k + 1), step by step."""
+    c = model.config
     _, hit, s_hit = segment_approach(S[0:3, :-1], S[0:3, 1:], c.catch_radius)
     limits = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
     out = np.any(np.abs(S[:, 1:]) > limits[:, None], axis=0)
@@ -193,20 +198,26 @@ class CatchScanner:
             self._programs[pair] = CatchProgram(self.model, k, s, self.rules, self.cost)
         return self._programs[pair]
 
-    def try_pair(self, x0: np.ndarray, pair: int, mode: str) -> tuple[Found | None, ProgramResult]:
-        """Solve one pair; a Found if it yields a catch that the rollout confirms."""
+    def try_pair(self, x0: np.ndarray, pair: int, mode: str,
+                 env_rollout: bool = True) -> tuple[Found | None, ProgramResult]:
+        """Solve one pair; a Found if it yields a catch that the contact test confirms.
+
+        ``env_rollout``: test the inputs rolled out by the env's step (the ceiling); False
+        tests the program's own states (they meet the dynamics to solver precision, far
+        inside the radius margin), which a replanning controller can afford every step.
+        """
         result = self.program(pair).solve(x0, mode)
         self.solves += 1
         if not result.ok or result.t > T_ACCEPT:
             return None, result
-        ro = rollout(self.model, x0, result.U)
+        ro = rollout(self.model, x0, result.U) if env_rollout else first_contact(self.model, result.X.T)
         if ro.hit_step is None:
             return None, result
         k, s = self.pairs[pair]
         return Found(k, s, pair, result, ro), result
 
-    def earliest(self, x0: np.ndarray, steps_left: int | None = None,
-                 mode: str = "closest") -> tuple[Found | None, list[ProgramResult]]:
+    def earliest(self, x0: np.ndarray, steps_left: int | None = None, mode: str = "closest",
+                 env_rollout: bool = True) -> tuple[Found | None, list[ProgramResult]]:
         """The earliest verified catch within ``steps_left`` (default: the whole episode).
 
         Returns the catch (or None) and every solve's result, so callers can tell "no catch"
@@ -215,7 +226,7 @@ class CatchScanner:
         steps = self.max_steps if steps_left is None else int(steps_left)
         results = []
         for pair in self.candidates(x0, steps):
-            found, result = self.try_pair(x0, int(pair), mode)
+            found, result = self.try_pair(x0, int(pair), mode, env_rollout)
             results.append(result)
             if found is not None:
                 return found, results

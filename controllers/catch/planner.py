@@ -10,7 +10,7 @@ relative speed at contact, plus a small input weight):
 2. **Scan** otherwise: catch steps k = 1..steps_left and fractions s in time order, pruned
    by the reach box, in ``"catch"`` mode, up to the first feasible pair (the earliest
    catch). With ``selection="cheapest"`` (the default) the planner then also tries, on
-   each step, up to ``EXPLORE_PER_STEP`` of the later candidate pairs and switches to one
+   every ``EXPLORE_EVERY``-th step, one of the later candidate pairs and switches to one
    whose plan has a lower objective (a slower contact), latest first (later catches tend
    to be slower): the full comparison is spread over the steps before the catch instead
    of stalling the first. A scan that finds nothing is remembered: on the linear plant
@@ -44,8 +44,9 @@ SELECTIONS = ("earliest", "cheapest")
 #: Deviation of the state from the prediction (any component, relative and absolute) beyond
 #: which a remembered "no catch" is scanned again; above the observation's float32 rounding.
 RESCAN_TOL = 1e-5
-#: Later catch pairs a "cheapest" planner tries per step, besides keeping its plan.
-EXPLORE_PER_STEP = 1
+#: A "cheapest" planner tries one later catch pair every this many steps, besides keeping
+#: its plan (every step doubles the solves of a step; every second step costs ~1.5 solves).
+EXPLORE_EVERY = 2
 
 
 class LinearCatchPlanner:
@@ -87,6 +88,7 @@ class LinearCatchPlanner:
         self._no_catch_at: np.ndarray | None = None
         self._plan_U: np.ndarray | None = None
         self._queue: list[int] = []  # later catch pairs still to try ("cheapest")
+        self._tick = -1
 
     def _shifted(self, pair: int | None) -> int | None:
         """The pair one step closer: (k - 1, s), None once k reaches 1."""
@@ -105,7 +107,7 @@ class LinearCatchPlanner:
         known_none = self._no_catch_at is not None and np.allclose(x, self._no_catch_at, rtol=RESCAN_TOL,
                                                                     atol=RESCAN_TOL)
         if found is None and not known_none:
-            found, scanned = self.scanner.earliest(x, steps_left, "catch")
+            found, scanned = self.scanner.earliest(x, steps_left, "catch", env_rollout=False)
             results += scanned
             if found is not None and self.selection == "cheapest":
                 self._queue = [int(p) for p in self.scanner.candidates(x, steps_left) if p > found.pair][::-1]
@@ -123,21 +125,22 @@ class LinearCatchPlanner:
         # "closest" second: a catch left on the plan radius may miss it by the float32
         # rounding of observations and actions, while still inside the catch radius.
         for mode in ("catch", "closest"):
-            found, result = self.scanner.try_pair(x, keep, mode)
+            found, result = self.scanner.try_pair(x, keep, mode, env_rollout=False)
             results.append(result)
             if found is not None:
                 return found
         return None
 
     def _explore(self, x: np.ndarray, steps_left: int, best: Found, results: list[ProgramResult]) -> Found:
-        """Try up to EXPLORE_PER_STEP later catch pairs; switch to one with a lower objective."""
-        tried = 0
-        while self._queue and tried < EXPLORE_PER_STEP:
+        """Every EXPLORE_EVERY-th step try a later catch pair; switch to it if its objective is lower."""
+        self._tick += 1
+        tried = 0 if self._tick % EXPLORE_EVERY == 0 else 1
+        while self._queue and tried < 1:
             pair = self._queue.pop(0)
             if self.scanner.pairs[pair][0] > steps_left:
                 continue
             tried += 1
-            found, result = self.scanner.try_pair(x, pair, "catch")
+            found, result = self.scanner.try_pair(x, pair, "catch", env_rollout=False)
             results.append(result)
             if found is not None and result.objective < best.result.objective:
                 best = found
