@@ -246,7 +246,8 @@ def linear_catchability(config: BallCatchConfig, x0: np.ndarray, rules: str = "e
 
     Exact up to the discretization of each segment (module docstring): a ``True`` comes with
     inputs that catch in the env; a ``False`` may miss a catch whose only contact falls
-    between the fixed points. Raises ValueError for a non-finite ``x0`` or unknown ``rules``.
+    between the fixed points. Raises ValueError for a non-finite ``x0`` or unknown ``rules``,
+    RuntimeError if no catch is found and some solve failed (never seen on the grids).
     """
     x0 = np.asarray(x0, dtype=np.float64)
     if x0.shape != (8,) or not np.isfinite(x0).all():
