@@ -1,0 +1,233 @@
+"""The point-mass SOCP over the thrust sets: the relaxed catch program and its shared parts.
+
+States are variables (sparse form): X_0..X_k = (p, v) with X_0 fixed to the start,
+per-step accelerations in the convex sets of :mod:`.thrust_set`, sample boxes for the
+failure bounds and eq. 15. Built once per (limits, k); a new start only rewrites the
+right-hand side, a new catch time two marked matrix entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .socp import ProgramBuilder, SolveResult
+from .thrust_set import N_NORMALS, angle_intervals, box_normals, set_rhs
+
+__all__ = ["StepLimits", "PointMassProgram", "CatchSolve", "add_accel_set", "add_dynamics",
+           "add_sample_boxes"]
+
+_AXES = np.eye(3)
+_LOW = np.vstack([np.zeros((1, 3)), -np.eye(3)])  # SOC rows [0; -x]
+
+
+@dataclass(frozen=True)
+class StepLimits:
+    """What the plant allows per control step (physical units; see ``BallCatchConfig``)."""
+
+    dt: float
+    h: float
+    f_min: float
+    f_max: float
+    rate_step: float
+    angle_bound: float
+    v_max: float | None
+    position_limit: float
+    velocity_limit: float
+    free_last: bool = False
+
+    @property
+    def ball_radius(self) -> float:
+        """Largest |acceleration|."""
+        return max(self.f_max, -self.f_min)
+
+    def boxes(self, x0: np.ndarray, k: int, middle: bool = False, free_last: bool | None = None
+              ) -> np.ndarray:
+        """Angle boxes (k, 4) = [th_lo, th_hi, ph_lo, ph_hi] of steps 0..k-1 from ``x0``."""
+        free = self.free_last if free_last is None else free_last
+        th = angle_intervals(x0[6], self.rate_step, self.angle_bound, k, free, middle)
+        ph = angle_intervals(x0[7], self.rate_step, self.angle_bound, k, free, middle)
+        return np.hstack([th, ph])
+
+    def axis_bounds(self, boxes: np.ndarray) -> np.ndarray:
+        """Exact per-axis acceleration ranges (k, 3, 2) of the plant over each box."""
+        up = set_rhs(_AXES, boxes, self.f_min, self.f_max)
+        down = set_rhs(-_AXES, boxes, self.f_min, self.f_max)
+        return np.stack([-down, up], axis=-1)
+
+    def axis_prune(self, x0: np.ndarray, n_steps: int, radius: float, grid: int = 16) -> np.ndarray:
+        """Steps (n_steps,) in which a catch passes a per-axis necessary test.
+
+        With per-axis acceleration bounds [A_lo, A_hi] (A_lo <= 0 <= A_hi) every segment
+        point at time t has p_i(t) in p0_i + v0_i t + (t^2 / 2 + h^2 / 8) [A_lo, A_hi]
+        (cone module, items 2-3). Tested on ``grid`` times per step with the bounds'
+        slope times half the spacing as margin.
+        """
+        boxes = self.boxes(x0, n_steps, free_last=True)
+        if np.any(boxes[:, 0] > boxes[:, 1]) or np.any(boxes[:, 2] > boxes[:, 3]):
+            boxes = np.tile([-np.pi, np.pi, -np.pi, np.pi], (n_steps, 1))
+        acc = self.axis_bounds(boxes)
+        a_lo, a_hi = acc[:, :, 0].min(axis=0), acc[:, :, 1].max(axis=0)
+        frac = np.linspace(0.0, 1.0, grid)
+        t = (np.arange(n_steps)[:, None] + frac[None, :]) * self.dt  # (n_steps, grid)
+        sig = 0.5 * t * t + self.h ** 2 / 8
+        p0, v0 = x0[:3, None, None], x0[3:6, None, None]
+        base = p0 + v0 * t
+        lower, upper = base + sig * a_lo[:, None, None], base + sig * a_hi[:, None, None]
+        t_end = n_steps * self.dt
+        slope = np.abs(x0[3:6]) + t_end * np.maximum(-a_lo, a_hi)
+        margin = (slope * self.dt / (grid - 1) / 2)[:, None, None]
+        ok = (lower <= radius + margin) & (upper >= -radius - margin)
+        return ok.all(axis=0).any(axis=1)
+
+
+@dataclass(frozen=True)
+class CatchSolve(SolveResult):
+    """A relaxed catch solve: ``distance`` is the relaxed closest approach (inf if none)."""
+
+    distance: float = np.inf
+
+
+def add_accel_set(bld: ProgramBuilder, idx: np.ndarray, normals: np.ndarray) -> tuple[slice, slice]:
+    """a = x[idx] in {|a| <= b_ball, normals a <= b_half}; returns the two rhs row slices."""
+    half = bld.block("nonneg", N_NORMALS, [(idx, normals)])
+    ball = bld.block("soc", 4, [(idx, np.vstack([np.zeros((1, 3)), -np.eye(3)]))])
+    return half, ball
+
+
+def add_dynamics(bld: ProgramBuilder, X: np.ndarray, b_acc: np.ndarray, c_acc: np.ndarray,
+                 dt: float) -> slice:
+    """X_0 = start (rhs rows returned) and p+ = p + dt v + dt^2/2 c, v+ = v + dt b."""
+    eye = np.eye(3)
+    start = bld.block("zero", 6, [(X[0], np.eye(6))])
+    for j in range(len(b_acc)):
+        p, v, p1, v1 = X[j][:3], X[j][3:], X[j + 1][:3], X[j + 1][3:]
+        bld.block("zero", 3, [(p1, eye), (p, -eye), (v, -dt * eye), (c_acc[j], -0.5 * dt * dt * eye)])
+        bld.block("zero", 3, [(v1, eye), (v, -eye), (b_acc[j], -dt * eye)])
+    return start
+
+
+def add_sample_boxes(bld: ProgramBuilder, X: np.ndarray, lim: StepLimits, last: int,
+                     v_max_last: bool, slack: np.ndarray | None = None,
+                     failure: bool = True) -> None:
+    """Failure bounds at samples 1..last-1 (if ``failure``); eq. 15 (|vx|, |vy| <= v_max) at
+    1..last-1, and at ``last`` too if ``v_max_last``. ``slack`` (one variable) softens the
+    eq. 15 rows."""
+    bound = np.r_[[lim.position_limit] * 3, [lim.velocity_limit] * 3]
+    pick = np.zeros((2, 6))
+    pick[0, 3], pick[1, 4] = 1.0, 1.0
+    for i in range(1, last + 1):
+        if i < last and failure:
+            bld.block("nonneg", 12, [(X[i], np.vstack([np.eye(6), -np.eye(6)]))], np.r_[bound, bound])
+        if lim.v_max is not None and (i < last or v_max_last):
+            terms = [(X[i], np.vstack([pick, -pick]))]
+            if slack is not None:
+                terms.append((slack, -np.ones((4, 1))))
+            bld.block("nonneg", 4, terms, lim.v_max)
+
+
+class PointMassProgram:
+    """Relaxed program of a catch within step k - 1: two free accelerations b_j, c_j per step.
+
+    Minimizes the distance t >= |p(k-1) + tau v(k-1) + w|, w in sigma(tau) C_{k-1}, with
+    the catch speed |v(k-1) + tau e| (e in C_{k-1}) bounded when ``catch_speed`` is set.
+    """
+
+    def __init__(self, lim: StepLimits, k: int, relaxed: bool = True,
+                 catch_speed: float | None = None) -> None:
+        if not relaxed:
+            raise ValueError("PointMassProgram is the relaxed program; see controllers.intercept_nonlinear")
+        self.lim, self.k, self.catch_speed = lim, k, catch_speed
+        level = lim.boxes(np.zeros(8), k)
+        self.normals = [box_normals(tuple(b)) for b in level]
+        bld = ProgramBuilder()
+        X = [bld.var(6) for _ in range(k + 1)]
+        B = [bld.var(3) for _ in range(k)]
+        Cc = [bld.var(3) for _ in range(k)]
+        w, t = bld.var(3), bld.var(1)
+        self._start = add_dynamics(bld, X, B, Cc, lim.dt)
+        add_sample_boxes(bld, X, lim, k, v_max_last=not lim.free_last)
+        self._sets = [add_accel_set(bld, a, self.normals[j]) for j in range(k) for a in (B[j], Cc[j])]
+        self._w_set = add_accel_set(bld, w, self.normals[k - 1])
+        eye, zero3 = np.eye(3), np.zeros((1, 3))
+        pv = X[k - 1]
+        low = np.vstack([zero3, -eye])
+        bld.block("soc", 4, [(t, np.r_[-1.0, 0, 0, 0][:, None]), (pv[:3], low),
+                             (pv[3:], low, "tau_v"), (w, low)])
+        self._speed = None
+        if catch_speed is not None:
+            e = bld.var(3)
+            self._e_set = add_accel_set(bld, e, self.normals[k - 1])
+            self._speed = bld.block("soc", 4, [(pv[3:], low), (e, low, "tau_e")])
+        q = np.zeros(bld.n_var)
+        q[t] = 1.0
+        self.prog = bld.build(q)
+        self.X, self.B, self.C, self.w, self.t = X, B, Cc, w, int(t[0])
+        self.speed_bound = np.inf
+        self._w_rhs = (np.zeros(N_NORMALS), 0.0)
+
+    def set_start(self, x0: np.ndarray) -> bool:
+        """Write the start into the program; False if no admissible attitude exists."""
+        lim, k = self.lim, self.k
+        boxes = lim.boxes(x0, k)
+        if np.any(boxes[:, 0] > boxes[:, 1]) or np.any(boxes[:, 2] > boxes[:, 3]):
+            return False
+        b = self.prog.b
+        b[self._start] = x0[:6]
+        R = lim.ball_radius
+        for n, (half, ball) in enumerate(self._sets):
+            j = n // 2
+            b[half] = set_rhs(self.normals[j], tuple(boxes[j]), lim.f_min, lim.f_max)
+            b[ball.start] = R
+        self._w_rhs = (set_rhs(self.normals[k - 1], tuple(boxes[k - 1]), lim.f_min, lim.f_max), R)
+        if self.catch_speed is not None:
+            half, ball = self._e_set
+            b[half], b[ball.start] = self._w_rhs
+        self.speed_bound = self._speed_bound(x0, boxes)
+        return True
+
+    def _speed_bound(self, x0: np.ndarray, boxes: np.ndarray) -> float:
+        """Bound on |v(k-1)| over the plant's trajectories (exact per-axis supports, boxes)."""
+        lim, j = self.lim, self.k - 1
+        acc = lim.axis_bounds(boxes[:j]).sum(axis=0) * lim.dt if j else np.zeros((3, 2))
+        v_lo, v_hi = x0[3:6] + acc[:, 0], x0[3:6] + acc[:, 1]
+        top = np.maximum(np.abs(v_lo), np.abs(v_hi))
+        if j >= 1:
+            top = np.minimum(top, lim.velocity_limit)
+            if lim.v_max is not None:
+                top[:2] = np.minimum(top[:2], lim.v_max)
+        return float(np.linalg.norm(top))
+
+    def solve_catch(self, tau: float, speed_slack: float = 0.0) -> CatchSolve:
+        """Least relaxed distance of a catch at ``tau`` into step k - 1."""
+        lim, b = self.lim, self.prog.b
+        sigma = 0.5 * tau * tau + lim.h ** 2 / 8
+        half, ball = self._w_set
+        b[half], b[ball.start] = sigma * self._w_rhs[0], sigma * self._w_rhs[1]
+        self.prog.set_entries("tau_v", (tau * _LOW).ravel())
+        if self.catch_speed is not None:
+            b[self._speed.start] = self.catch_speed + speed_slack
+            self.prog.set_entries("tau_e", (tau * _LOW).ravel())
+        r = self.prog.solve()
+        dist = np.inf
+        if r.ok:
+            x = r.x
+            pv = x[self.X[self.k - 1]]
+            dist = float(np.linalg.norm(pv[:3] + tau * pv[3:] + x[self.w]))
+        return CatchSolve(**r.__dict__, distance=dist)
+
+    def relaxed_inputs(self, x: np.ndarray) -> np.ndarray:
+        """Inputs [f, w_theta, w_phi] (k, 3) read off the relaxed velocity accelerations b_j.
+
+        f = |b_j|, mid-step angles from b_j's direction, rates from their differences
+        (clipped to the rate bound): they belong to the relaxation and need not catch.
+        """
+        lim = self.lim
+        acc = np.array([x[i] for i in self.B])
+        f = np.linalg.norm(acc, axis=1)
+        th = np.arctan2(acc[:, 0], np.maximum(acc[:, 2], 1e-12))
+        ph = -np.arcsin(np.clip(acc[:, 1] / np.maximum(f, 1e-12), -1, 1))
+        ang = np.vstack([np.zeros((1, 2)), np.c_[th, ph]])
+        rates = np.clip(np.diff(ang, axis=0) / lim.dt, -lim.rate_step / lim.dt, lim.rate_step / lim.dt)
+        return np.c_[np.clip(f, lim.f_min, lim.f_max), rates]

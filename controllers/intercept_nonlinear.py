@@ -1,0 +1,290 @@
+"""Catch planning on the nonlinear (thrust-direction) plant: a thrust-cone point-mass SOCP.
+
+Design (the thrust-cone point-mass plan of powered-descent guidance, plus an attitude layer)
+-------------------------------------------------------------------------------------------
+- Plan. For a catch step k (1 <= k <= steps left) one SOCP over the relative point mass:
+  x(j+1) = (p + dt v + dt^2/2 a_j, v + dt a_j), each a_j in the convex hull of the
+  thrusts f d(theta, phi) (:mod:`controllers.catch.thrust_set`) over the *attitude box
+  step j can reach*: the mid-step angles reachable from the current angles at the rate
+  bound, within eq. 15's tilt. So the plan knows that the tilt changes only
+  body_rate_max * dt per step. Eq. 15's |vx|, |vy| <= v_max (with a margin) hold at
+  every sample, softened by an exact L1 penalty; the failure bounds are hard. The
+  objective is the distance |p(k)| (second-order cone) plus a small input regularization.
+- Catch step. On an episode's first step the steps that pass a per-axis reachability
+  test are tried in order, up to ``max_solves`` solves; later, the previous plan's step
+  minus one first, then others from a rotating cursor, up to ``replan_solves``. The first
+  plan whose distance is within ``accept * catch_radius`` is taken ("catch"); otherwise
+  the closest plan ("closest").
+- Attitude layer. f = |a_0|; the planned direction gives the mid-step angles
+  (theta_m, phi_m) and the rates 2 (theta_m - theta) / dt, clipped to the rate box and to
+  |theta(1)| <= tilt_max. At low thrust the direction of the next planned thrust that
+  matters is prepared instead. A one-step roll-out with the plant
+  (:func:`ballcatch_env.dynamics.nonlinear_step`) checks eq. 15's speed bound and lowers f
+  if the step would break it.
+- Failure. A solver failure or an empty attitude box gives f = 0 and rates that level the
+  quadrotor (no thrust cannot break eq. 15's speed bound), status "fallback".
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ballcatch_env.dynamics import nonlinear_step
+from ballcatch_env.model import LinearModel
+
+from .catch.pointmass import StepLimits
+from .catch.socp import ProgramBuilder
+from .catch.thrust_set import box_normals, set_rhs
+from .catch.types import CatchPlan
+
+__all__ = ["NonlinearCatchPlanner"]
+
+logger = logging.getLogger(__name__)
+
+_PROGRAMS: dict[tuple, _PlanProgram] = {}
+
+
+class _PlanProgram:
+    """The point-mass catch SOCP for one catch step k, in accelerations and horizontal speeds.
+
+    Variables: a_0..a_{k-1}, the horizontal speeds vx, vy at samples 1..k (eq. 15 rows are
+    simple bounds on them, softened by one slack s), and the distance t. With
+    p(k) = p0 + dt v0 + dt sum_{j=1}^{k-1} v(j) + dt^2/2 sum_j a_j horizontally and
+    pz(k) = pz0 + k dt vz0 + dt^2 sum_j (k - j - 1/2) a_zj, only the three catch rows are
+    dense. The thrust-set normals and right-hand sides follow the start's attitude boxes.
+    """
+
+    def __init__(self, lim: StepLimits, k: int, soft_weight: float, reg: float) -> None:
+        self.lim, self.k = lim, k
+        dt = lim.dt
+        bld = ProgramBuilder()
+        A = bld.var(3 * k).reshape(k, 3)
+        V = bld.var(2 * k).reshape(k, 2)  # V[j-1] = (vx, vy)(j)
+        s, t = bld.var(1), bld.var(1)
+        eye2 = np.eye(2)
+        self._v0_rows = bld.block("zero", 2, [(V[0], eye2), (A[0, :2], -dt * eye2)])
+        for j in range(1, k):
+            bld.block("zero", 2, [(V[j], eye2), (V[j - 1], -eye2), (A[j, :2], -dt * eye2)])
+        box = np.vstack([eye2, -eye2])
+        rows = [bld.block("nonneg", 4, [(V[j], box), (s, -np.ones((4, 1)))]) for j in range(k)]
+        self._v_rows = np.concatenate([np.arange(r.start, r.stop) for r in rows])
+        bld.block("nonneg", 1, [(s, [[-1.0]])])
+        level = box_normals(lim.boxes(np.zeros(8), k, middle=True))
+        half, ball = [], []
+        low = np.vstack([np.zeros((1, 3)), -np.eye(3)])
+        for j in range(k):
+            r = bld.block("nonneg", 6, [(A[j], level[j], "normals")])
+            half.append(np.arange(r.start, r.stop))
+            ball.append(bld.block("soc", 4, [(A[j], low)]).start)
+        self._half, self._ball = np.concatenate(half), np.array(ball)
+        m_a = np.zeros((4, 3 * k))
+        m_a[1, 0::3] = m_a[2, 1::3] = -0.5 * dt * dt
+        m_a[3, 2::3] = -dt * dt * (k - np.arange(k) - 0.5)
+        m_v = np.zeros((4, 2 * (k - 1)))
+        m_v[1, 0::2] = m_v[2, 1::2] = -dt
+        terms = [(t, np.r_[-1.0, 0, 0, 0][:, None]), (A.ravel(), m_a)]
+        if k > 1:
+            terms.append((V[:-1].ravel(), m_v))
+        self._catch = bld.block("soc", 4, terms)
+        q = np.zeros(bld.n_var)
+        q[t], q[s] = 1.0, soft_weight
+        P = np.zeros(bld.n_var)
+        P[A.ravel()] = reg
+        self.prog = bld.build(q, P, tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-7)
+        self.A, self.t = A.ravel(), int(t[0])
+
+    def solve(self, x0: np.ndarray, boxes: np.ndarray):
+        lim, b, k = self.lim, self.prog.b, self.k
+        v_max = lim.v_max
+        b[self._v_rows] = v_max
+        b[self._v0_rows] = x0[3:5]
+        normals = box_normals(boxes)
+        self.prog.set_entries("normals", normals.ravel())
+        b[self._half] = set_rhs(normals, boxes, lim.f_min, lim.f_max).ravel()
+        b[self._ball] = lim.ball_radius
+        dt = lim.dt
+        b[self._catch.start + 1:self._catch.stop] = x0[:3] + np.r_[dt, dt, k * dt] * x0[3:6]
+        return self.prog.solve()
+
+    def rollout(self, x0: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        """States (k + 1, 6) of the plan's point mass."""
+        dt = self.lim.dt
+        out = np.empty((self.k + 1, 6))
+        out[0] = x0[:6]
+        for j, a in enumerate(acc):
+            p, v = out[j, :3], out[j, 3:]
+            out[j + 1, :3] = p + dt * v + 0.5 * dt * dt * a
+            out[j + 1, 3:] = v + dt * a
+        return out
+
+
+class NonlinearCatchPlanner:
+    """Plans the catch on the nonlinear plant over the time left (see the module docstring).
+
+    Parameters
+    ----------
+    model : LinearModel
+        The env's model; ``model.config`` gives the plant, the bounds and the episode.
+    accept : float
+        A plan counts as a catch when its distance is within ``accept * catch_radius``.
+    max_solves : int
+        SOCPs at most on the first step of an episode (no previous plan).
+    replan_solves : int
+        SOCPs at most on later steps: the previous plan's step minus one, then others.
+    v_margin, tilt_margin : float
+        Margins on eq. 15's speed (m/s) and tilt (rad) bounds for model error.
+    soft_weight, reg : float
+        L1 weight of the eq. 15 slack; quadratic weight on the planned accelerations.
+    """
+
+    def __init__(self, model: LinearModel, accept: float = 0.5, max_solves: int = 6,
+                 replan_solves: int = 2,
+                 v_margin: float = 0.05, tilt_margin: float = 1e-3, soft_weight: float = 1e3,
+                 reg: float = 1e-4) -> None:
+        if not isinstance(model, LinearModel) or model.config is None:
+            raise TypeError("model must be a LinearModel built by linear_model(config)")
+        for name, val in (("accept", accept), ("v_margin", v_margin), ("tilt_margin", tilt_margin),
+                          ("soft_weight", soft_weight), ("reg", reg)):
+            if not (isinstance(val, (int, float)) and np.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
+        for name, val in (("max_solves", max_solves), ("replan_solves", replan_solves)):
+            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {val!r}")
+        c = self.config = model.config
+        self.model = model
+        self.accept, self.max_solves = accept, max_solves
+        self.tilt = c.tilt_max - tilt_margin
+        self.lim = StepLimits(
+            dt=c.dt, h=c.dt / c.plant_substeps, f_min=c.thrust_min, f_max=c.thrust_max,
+            rate_step=c.body_rate_max * c.dt, angle_bound=self.tilt, v_max=c.v_max - v_margin,
+            position_limit=c.position_limit, velocity_limit=c.velocity_limit)
+        self._soft_weight, self._reg = soft_weight, reg
+        self.replan_solves = replan_solves
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan (call between episodes)."""
+        self._prev_step, self._cursor = None, 0
+
+    def _program(self, k: int) -> _PlanProgram:
+        key = (self.lim, k, self._soft_weight, self._reg)
+        if key not in _PROGRAMS:  # shared by planners of the same model (one per sub-env)
+            _PROGRAMS[key] = _PlanProgram(self.lim, k, self._soft_weight, self._reg)
+        return _PROGRAMS[key]
+
+    def plan(self, x: np.ndarray, steps_left: int) -> CatchPlan:
+        """Plan from state ``x`` (8,) with ``steps_left`` control steps left in the episode."""
+        x = _check_state(x)
+        if isinstance(steps_left, bool) or not isinstance(steps_left, (int, np.integer)) or steps_left < 1:
+            raise ValueError(f"steps_left must be an integer >= 1, got {steps_left!r}")
+        try:
+            return self._plan(x, int(steps_left))
+        except Exception:  # never raise into the env loop
+            logger.exception("nonlinear catch planner failed; fallback input")
+            return self._fallback(x, 0.0, 0)
+
+    def _plan(self, x: np.ndarray, steps_left: int) -> CatchPlan:
+        lim, radius = self.lim, self.config.catch_radius
+        boxes_all = lim.boxes(x, steps_left, middle=True)
+        if np.any(boxes_all[:, 0] > boxes_all[:, 1]) or np.any(boxes_all[:, 2] > boxes_all[:, 3]):
+            return self._fallback(x, 0.0, 0)
+        budget = self.max_solves if self._prev_step is None else self.replan_solves
+        best, iters, solves, bare = None, 0, 0, 0.0
+        for k in self._candidates(x, steps_left):
+            if solves >= budget:
+                break
+            res = self._program(k).solve(x, boxes_all[:k])
+            solves += 1
+            iters += res.iterations
+            bare += res.solve_time
+            if not res.ok:
+                continue
+            dist = res.x[self._program(k).t]
+            if best is None or dist < best[1]:
+                best = (k, dist, res.x)
+            if dist <= self.accept * radius:
+                break
+        if best is None:
+            return self._fallback(x, bare, iters)
+        k, dist, sol = best
+        caught = dist <= self.accept * radius
+        self._prev_step = k
+        prog = self._program(k)
+        acc = sol[prog.A].reshape(k, 3)
+        u0 = self._attitude(x, acc)
+        states = prog.rollout(x, acc)
+        predicted = np.hstack([states, np.full((k + 1, 2), np.nan)])
+        predicted[0, 6:] = x[6:]
+        return CatchPlan(u0=u0, catch_step=k if caught else None,
+                         status="catch" if caught else "closest",
+                         solve_time=bare, iterations=iters, predicted=predicted)
+
+    def _candidates(self, x: np.ndarray, steps_left: int):
+        """Catch steps to try, lazily: the previous plan's step minus one first, then the
+        steps that pass the per-axis test, from a cursor that moves on every step (a start
+        without a catch tries different steps over time instead of all at once)."""
+        prev = self._prev_step
+        first = prev - 1 if prev is not None and 1 <= prev - 1 <= steps_left else None
+        if first is not None:
+            yield first
+        ok = self.lim.axis_prune(x, steps_left, self.config.catch_radius)
+        rest = [int(k) + 1 for k in np.flatnonzero(ok) if int(k) + 1 != first]
+        if not rest and first is None:
+            rest = [steps_left]
+        if rest and prev is not None:
+            self._cursor = (self._cursor + 1) % len(rest)
+            rest = rest[self._cursor:] + rest[:self._cursor]
+        yield from rest
+
+    def _attitude(self, x: np.ndarray, acc: np.ndarray) -> np.ndarray:
+        """Thrust and body rates that realize the planned first acceleration (module docstring)."""
+        c, dt = self.config, self.config.dt
+        mags = np.linalg.norm(acc, axis=1)
+        f = float(np.clip(mags[0], c.thrust_min, c.thrust_max))
+        strong = np.flatnonzero(mags > 0.05 * c.thrust_max)
+        j = int(strong[0]) if len(strong) else 0
+        a = acc[j] if len(strong) else np.array([0.0, 0.0, 1.0])
+        th_t = np.arctan2(a[0], max(a[2], 1e-9))
+        ph_t = -np.arcsin(np.clip(a[1] / max(np.linalg.norm(a), 1e-9), -1.0, 1.0))
+        target = np.clip([th_t, ph_t], -self.tilt, self.tilt)
+        gain = 2.0 if j == 0 else 1.0  # mid-step angle now, or the angle to hold later
+        rates = gain * (target - x[6:8]) / dt
+        rate = c.body_rate_max
+        hi = np.minimum(rate, (self.tilt - x[6:8]) / dt)
+        lo = np.maximum(-rate, (-self.tilt - x[6:8]) / dt)
+        rates = np.clip(rates, np.minimum(lo, hi), hi)
+        return self._speed_guard(x, np.array([f, *rates]))
+
+    def _speed_guard(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Lower f until the plant's next |vx|, |vy| keep eq. 15 (if they can)."""
+        c = self.config
+        if np.all(np.abs(x[3:5]) + c.dt * u[0] <= c.v_max):
+            return u  # |dv| <= dt f: this step cannot break the bound
+        for _ in range(6):
+            nxt = nonlinear_step(x[:, None], u[:, None], c.dt, c.plant_substeps, c.catch_radius)[0]
+            if np.all(np.abs(nxt[3:5, 0]) <= c.v_max) or u[0] <= 0:
+                break
+            u = u.copy()
+            u[0] *= 0.5
+        return u
+
+    def _fallback(self, x: np.ndarray, bare: float, iters: int) -> CatchPlan:
+        c = self.config
+        rates = np.clip(-x[6:8] / c.dt, -c.body_rate_max, c.body_rate_max)
+        self._prev_step = None
+        return CatchPlan(u0=np.array([max(c.thrust_min, 0.0), *rates]), catch_step=None,
+                         status="fallback", solve_time=bare, iterations=iters)
+
+
+def _check_state(x: np.ndarray) -> np.ndarray:
+    try:
+        arr = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"x must be a numeric array of shape (8,), got {x!r}") from None
+    if arr.shape != (8,):
+        raise ValueError(f"x must have shape (8,), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"x must be finite, got {arr}")
+    return arr
