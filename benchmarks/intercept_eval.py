@@ -87,11 +87,18 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--chunk", type=int, default=64)
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--limit", type=int, default=None, help="first N cells only (quick checks)")
+    ap.add_argument("--max-solves", type=int, default=None, help="planner: SOCPs on a first step")
+    ap.add_argument("--replan-solves", type=int, default=None, help="planner: SOCPs on later steps")
+    ap.add_argument("--accept", type=float, default=None, help="planner: catch acceptance / radius")
     args = ap.parse_args(argv)
+    planner_kwargs = {k: v for k, v in (("max_solves", args.max_solves),
+                                        ("replan_solves", args.replan_solves),
+                                        ("accept", args.accept)) if v is not None}
     cells = np.array(parse_grid(args.grid).cells, dtype=float)
     if args.limit:
         cells = cells[: args.limit]
-    chunks = [(cells[i:i + args.chunk],) for i in range(0, len(cells), args.chunk)]
+    chunks = [(cells[i:i + args.chunk], None, planner_kwargs)
+              for i in range(0, len(cells), args.chunk)]
     rows, walls, bares = [], [], []
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         for r, w, b in tqdm(pool.map(_chunk, chunks), total=len(chunks), desc="chunks"):

@@ -34,6 +34,7 @@ import numpy as np
 from ballcatch_env.dynamics import nonlinear_step
 from ballcatch_env.model import LinearModel
 
+from .base import as_states
 from .catch.pointmass import StepLimits
 from .catch.socp import ProgramBuilder
 from .catch.thrust_set import box_normals, set_rhs
@@ -279,12 +280,7 @@ class NonlinearCatchPlanner:
 
 
 def _check_state(x: np.ndarray) -> np.ndarray:
-    try:
-        arr = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"x must be a numeric array of shape (8,), got {x!r}") from None
-    if arr.shape != (8,):
-        raise ValueError(f"x must have shape (8,), got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"x must be finite, got {arr}")
-    return arr
+    states, batched = as_states(x)  # (8,), finite, else ValueError
+    if batched:
+        raise ValueError(f"x must have shape (8,), got {np.shape(x)}")
+    return states[0]

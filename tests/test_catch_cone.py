@@ -79,7 +79,7 @@ def test_catchable_start_and_rules_nest():
 def test_bad_input_raises():
     with pytest.raises(ValueError, match="rules"):
         cone_catchable(CONFIG, start_state(0, 0, 0), rules="nope")
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match="NaN"):
         cone_catchable(CONFIG, np.full(8, np.nan))
     with pytest.raises(ValueError, match="shape"):
         cone_catchable(CONFIG, np.zeros(6))

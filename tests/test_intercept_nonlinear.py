@@ -96,7 +96,7 @@ def test_determinism_and_reset():
 
 def test_bad_input_raises():
     planner = NonlinearCatchPlanner(MODEL)
-    with pytest.raises(ValueError, match="finite"):
+    with pytest.raises(ValueError, match="NaN"):
         planner.plan(np.full(8, np.nan), 10)
     with pytest.raises(ValueError, match="shape"):
         planner.plan(np.zeros(3), 10)

@@ -34,8 +34,10 @@ Why every catch the env can count lies in the relaxation
    "catchable").
 5. Constraints. The env ends an episode at the failure bound (|p_i|, |v_i|, angles) at
    samples before the catch and counts eq. 15 at every sample, the catching step's end
-   included: the relaxation imposes exactly those at the samples, with the env's
-   violation tolerance.
+   included: the relaxation imposes those at the samples, with the env's violation
+   tolerance, except the position failure bound (left out: dropping a constraint only
+   enlarges the relaxation). With the sample constraints alone infeasible for step k they
+   are infeasible for every later step too (a superset of them), and the scan stops.
 
 Dropped: the coupling of b_j and c_j, the thrust's common magnitude within a step, and
 the attitude dynamics beyond the rate-limited angle boxes. A start the relaxation
@@ -52,6 +54,7 @@ import numpy as np
 from ballcatch_env import BallCatchConfig
 from ballcatch_env.env import VIOLATION_TOL
 
+from ..base import as_states
 from .pointmass import PointMassProgram, StepLimits
 from .types import RULE_SETS, Catchability
 
@@ -118,8 +121,7 @@ class ConeRelaxation:
     def program(self, k: int) -> PointMassProgram:
         """The relaxed program of a catch within step k - 1 (k = 1..episode steps)."""
         if k not in self._programs:
-            self._programs[k] = PointMassProgram(self.limits, k, relaxed=True,
-                                                 catch_speed=self.config.catch_speed_max)
+            self._programs[k] = PointMassProgram(self.limits, k, catch_speed=self.config.catch_speed_max)
         return self._programs[k]
 
     def catchable(self, x0: np.ndarray, slack: float = 1e-3) -> Catchability:
@@ -134,16 +136,22 @@ class ConeRelaxation:
             return Catchability(True, "upper", 0.0, None)
         candidates = self.limits.axis_prune(x0, c.max_episode_steps, c.catch_radius)
         for k in np.flatnonzero(candidates) + 1:
-            tau, inputs = self._scan_step(int(k), x0, slack)
+            tau, inputs, infeasible = self._scan_step(int(k), x0, slack)
             if tau is not None:
                 return Catchability(True, "upper", float((k - 1) * c.dt + tau), inputs)
+            if infeasible and c.catch_speed_max is None:
+                break  # the sample constraints alone are infeasible: so for every later k
         return Catchability(False, "upper", None, None)
 
     def _scan_step(self, k: int, x0: np.ndarray, slack: float):
-        """Scan the catch time within step k - 1; (tau, inputs) of a relaxed catch, or (None, None)."""
+        """Scan the catch time within step k - 1.
+
+        Returns (tau, inputs, False) of a relaxed catch, or (None, None, infeasible) where
+        ``infeasible`` says the program had no point at all (then no later k has one).
+        """
         prog = self.program(k)
         if not prog.set_start(x0):
-            return None, None
+            return None, None, True
         dt, r = self.config.dt, self.config.catch_radius
         speed = prog.speed_bound
         radius = self.limits.ball_radius
@@ -156,10 +164,12 @@ class ConeRelaxation:
             if not res.ok and not res.infeasible:
                 logger.warning("cone relaxation: solver status %s at k=%d, tau=%.4f; "
                                "not ruled out", res.status, k, tau)
-                return tau, prog.relaxed_inputs(res.x) if res.x is not None else None
+                return tau, prog.relaxed_inputs(res.x) if res.x is not None else None, False
             if res.ok and res.distance <= r + slack:
-                return tau, prog.relaxed_inputs(res.x)
+                return tau, prog.relaxed_inputs(res.x), False
             if res.infeasible:
+                if self.config.catch_speed_max is None:
+                    return None, None, True
                 reach = cap if self.config.catch_speed_max is not None else dt
             else:
                 gap = res.distance - r
@@ -171,16 +181,11 @@ class ConeRelaxation:
             for part in (right, left):  # pop the earlier part first
                 if part[1] > part[0]:
                     todo.append(part)
-        return None, None
+        return None, None, False
 
 
-def _check_state(x0: np.ndarray) -> np.ndarray:
-    try:
-        x = np.asarray(x0, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"x0 must be a numeric array of shape (8,), got {x0!r}") from None
-    if x.shape != (8,):
-        raise ValueError(f"x0 must have shape (8,), got {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError(f"x0 must be finite, got {x}")
-    return x
+def _check_state(x: np.ndarray) -> np.ndarray:
+    states, batched = as_states(x)  # (8,), finite, else ValueError
+    if batched:
+        raise ValueError(f"x0 must have shape (8,), got {np.shape(x)}")
+    return states[0]

@@ -15,8 +15,7 @@ import numpy as np
 from .socp import ProgramBuilder, SolveResult
 from .thrust_set import N_NORMALS, angle_intervals, box_normals, set_rhs
 
-__all__ = ["StepLimits", "PointMassProgram", "CatchSolve", "add_accel_set", "add_dynamics",
-           "add_sample_boxes"]
+__all__ = ["StepLimits", "PointMassProgram", "CatchSolve", "add_accel_set"]
 
 _AXES = np.eye(3)
 _LOW = np.vstack([np.zeros((1, 3)), -np.eye(3)])  # SOC rows [0; -x]
@@ -96,76 +95,53 @@ def add_accel_set(bld: ProgramBuilder, idx: np.ndarray, normals: np.ndarray) -> 
     return half, ball
 
 
-def add_dynamics(bld: ProgramBuilder, X: np.ndarray, b_acc: np.ndarray, c_acc: np.ndarray,
-                 dt: float) -> slice:
-    """X_0 = start (rhs rows returned) and p+ = p + dt v + dt^2/2 c, v+ = v + dt b."""
-    eye = np.eye(3)
-    start = bld.block("zero", 6, [(X[0], np.eye(6))])
-    for j in range(len(b_acc)):
-        p, v, p1, v1 = X[j][:3], X[j][3:], X[j + 1][:3], X[j + 1][3:]
-        bld.block("zero", 3, [(p1, eye), (p, -eye), (v, -dt * eye), (c_acc[j], -0.5 * dt * dt * eye)])
-        bld.block("zero", 3, [(v1, eye), (v, -eye), (b_acc[j], -dt * eye)])
-    return start
-
-
-def add_sample_boxes(bld: ProgramBuilder, X: np.ndarray, lim: StepLimits, last: int,
-                     v_max_last: bool, slack: np.ndarray | None = None,
-                     failure: bool = True) -> None:
-    """Failure bounds at samples 1..last-1 (if ``failure``); eq. 15 (|vx|, |vy| <= v_max) at
-    1..last-1, and at ``last`` too if ``v_max_last``. ``slack`` (one variable) softens the
-    eq. 15 rows."""
-    bound = np.r_[[lim.position_limit] * 3, [lim.velocity_limit] * 3]
-    pick = np.zeros((2, 6))
-    pick[0, 3], pick[1, 4] = 1.0, 1.0
-    for i in range(1, last + 1):
-        if i < last and failure:
-            bld.block("nonneg", 12, [(X[i], np.vstack([np.eye(6), -np.eye(6)]))], np.r_[bound, bound])
-        if lim.v_max is not None and (i < last or v_max_last):
-            terms = [(X[i], np.vstack([pick, -pick]))]
-            if slack is not None:
-                terms.append((slack, -np.ones((4, 1))))
-            bld.block("nonneg", 4, terms, lim.v_max)
-
-
 class PointMassProgram:
     """Relaxed program of a catch within step k - 1: two free accelerations b_j, c_j per step.
 
-    Minimizes the distance t >= |p(k-1) + tau v(k-1) + w|, w in sigma(tau) C_{k-1}, with
-    the catch speed |v(k-1) + tau e| (e in C_{k-1}) bounded when ``catch_speed`` is set.
+    Velocities V_0..V_k are variables (V_0 fixed to the start, V_j+1 = V_j + dt b_j); the
+    position enters only the catch point, p(k-1) = p0 + dt sum_{j<k-1} V_j + dt^2/2
+    sum_{j<k-1} c_j. Minimizes the distance t >= |p(k-1) + tau V_{k-1} + w|, w in
+    sigma(tau) C_{k-1}, with the catch speed |V_{k-1} + tau e| (e in C_{k-1}) bounded when
+    ``catch_speed`` is set. The position failure bound is left out (dropping a constraint
+    only enlarges the relaxation).
     """
 
-    def __init__(self, lim: StepLimits, k: int, relaxed: bool = True,
-                 catch_speed: float | None = None) -> None:
-        if not relaxed:
-            raise ValueError("PointMassProgram is the relaxed program; see controllers.intercept_nonlinear")
+    def __init__(self, lim: StepLimits, k: int, catch_speed: float | None = None) -> None:
         self.lim, self.k, self.catch_speed = lim, k, catch_speed
-        level = lim.boxes(np.zeros(8), k)
-        self.normals = [box_normals(tuple(b)) for b in level]
+        self.normals = box_normals(lim.boxes(np.zeros(8), k))
+        dt, eye = lim.dt, np.eye(3)
         bld = ProgramBuilder()
-        X = [bld.var(6) for _ in range(k + 1)]
+        V = [bld.var(3) for _ in range(k + 1)]
         B = [bld.var(3) for _ in range(k)]
         Cc = [bld.var(3) for _ in range(k)]
         w, t = bld.var(3), bld.var(1)
-        self._start = add_dynamics(bld, X, B, Cc, lim.dt)
-        add_sample_boxes(bld, X, lim, k, v_max_last=not lim.free_last)
+        self._start = bld.block("zero", 3, [(V[0], eye)])
+        for j in range(k):
+            bld.block("zero", 3, [(V[j + 1], eye), (V[j], -eye), (B[j], -dt * eye)])
+        pick = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, -1.0, 0]])
+        for i in range(1, k + 1):
+            if i < k:
+                bld.block("nonneg", 6, [(V[i], np.vstack([eye, -eye]))], lim.velocity_limit)
+            if lim.v_max is not None and (i < k or not lim.free_last):
+                bld.block("nonneg", 4, [(V[i], pick)], lim.v_max)
         self._sets = [add_accel_set(bld, a, self.normals[j]) for j in range(k) for a in (B[j], Cc[j])]
         self._w_set = add_accel_set(bld, w, self.normals[k - 1])
-        eye, zero3 = np.eye(3), np.zeros((1, 3))
-        pv = X[k - 1]
-        low = np.vstack([zero3, -eye])
-        bld.block("soc", 4, [(t, np.r_[-1.0, 0, 0, 0][:, None]), (pv[:3], low),
-                             (pv[3:], low, "tau_v"), (w, low)])
+        terms = [(t, np.r_[-1.0, 0, 0, 0][:, None]), (V[k - 1], _LOW, "tau_v"), (w, _LOW)]
+        for j in range(k - 1):
+            terms += [(V[j], dt * _LOW), (Cc[j], 0.5 * dt * dt * _LOW)]
+        self._catch = bld.block("soc", 4, terms)
         self._speed = None
         if catch_speed is not None:
             e = bld.var(3)
             self._e_set = add_accel_set(bld, e, self.normals[k - 1])
-            self._speed = bld.block("soc", 4, [(pv[3:], low), (e, low, "tau_e")])
+            self._speed = bld.block("soc", 4, [(V[k - 1], _LOW), (e, _LOW, "tau_e")])
         q = np.zeros(bld.n_var)
         q[t] = 1.0
         self.prog = bld.build(q)
-        self.X, self.B, self.C, self.w, self.t = X, B, Cc, w, int(t[0])
+        self.V, self.B, self.C, self.w, self.t = V, B, Cc, w, int(t[0])
         self.speed_bound = np.inf
         self._w_rhs = (np.zeros(N_NORMALS), 0.0)
+        self._p0 = np.zeros(3)
 
     def set_start(self, x0: np.ndarray) -> bool:
         """Write the start into the program; False if no admissible attitude exists."""
@@ -174,13 +150,15 @@ class PointMassProgram:
         if np.any(boxes[:, 0] > boxes[:, 1]) or np.any(boxes[:, 2] > boxes[:, 3]):
             return False
         b = self.prog.b
-        b[self._start] = x0[:6]
+        b[self._start] = x0[3:6]
+        b[self._catch.start + 1:self._catch.stop] = x0[:3]
+        self._p0 = x0[:3].copy()
         R = lim.ball_radius
+        rhs = set_rhs(self.normals, boxes, lim.f_min, lim.f_max)
         for n, (half, ball) in enumerate(self._sets):
-            j = n // 2
-            b[half] = set_rhs(self.normals[j], tuple(boxes[j]), lim.f_min, lim.f_max)
+            b[half] = rhs[n // 2]
             b[ball.start] = R
-        self._w_rhs = (set_rhs(self.normals[k - 1], tuple(boxes[k - 1]), lim.f_min, lim.f_max), R)
+        self._w_rhs = (rhs[k - 1], R)
         if self.catch_speed is not None:
             half, ball = self._e_set
             b[half], b[ball.start] = self._w_rhs
@@ -213,8 +191,9 @@ class PointMassProgram:
         dist = np.inf
         if r.ok:
             x = r.x
-            pv = x[self.X[self.k - 1]]
-            dist = float(np.linalg.norm(pv[:3] + tau * pv[3:] + x[self.w]))
+            dt, k = lim.dt, self.k
+            p = self._p0 + sum(dt * x[self.V[j]] + 0.5 * dt * dt * x[self.C[j]] for j in range(k - 1))
+            dist = float(np.linalg.norm(p + tau * x[self.V[k - 1]] + x[self.w]))
         return CatchSolve(**r.__dict__, distance=dist)
 
     def relaxed_inputs(self, x: np.ndarray) -> np.ndarray:
