@@ -57,8 +57,9 @@ class _PlanProgram:
     dense. The thrust-set normals and right-hand sides follow the start's attitude boxes.
     """
 
-    def __init__(self, lim: StepLimits, k: int, soft_weight: float, reg: float) -> None:
-        self.lim, self.k = lim, k
+    def __init__(self, lim: StepLimits, k: int, soft_weight: float, reg: float,
+                 catch_speed: float | None = None) -> None:
+        self.lim, self.k, self.catch_speed = lim, k, catch_speed
         dt = lim.dt
         bld = ProgramBuilder()
         A = bld.var(3 * k).reshape(k, 3)
@@ -89,12 +90,17 @@ class _PlanProgram:
         if k > 1:
             terms.append((V[:-1].ravel(), m_v))
         self._catch = bld.block("soc", 4, terms)
+        self._speed = None
+        if catch_speed is not None:  # |v(k)| <= catch_speed + s, v(k) = v0 + dt sum_j a_j
+            m_s = np.zeros((4, 3 * k))
+            m_s[1, 0::3], m_s[2, 1::3], m_s[3, 2::3] = -dt, -dt, -dt
+            self._speed = bld.block("soc", 4, [(A.ravel(), m_s), (s, np.r_[-1.0, 0, 0, 0][:, None])])
         q = np.zeros(bld.n_var)
         q[t], q[s] = 1.0, soft_weight
         P = np.zeros(bld.n_var)
         P[A.ravel()] = reg
         self.prog = bld.build(q, P, tol_gap_abs=1e-6, tol_gap_rel=1e-6, tol_feas=1e-7)
-        self.A, self.t = A.ravel(), int(t[0])
+        self.A, self.t, self.s = A.ravel(), int(t[0]), int(s[0])
 
     def solve(self, x0: np.ndarray, boxes: np.ndarray):
         lim, b, k = self.lim, self.prog.b, self.k
@@ -107,6 +113,9 @@ class _PlanProgram:
         b[self._ball] = lim.ball_radius
         dt = lim.dt
         b[self._catch.start + 1:self._catch.stop] = x0[:3] + np.r_[dt, dt, k * dt] * x0[3:6]
+        if self._speed is not None:
+            b[self._speed.start] = self.catch_speed
+            b[self._speed.start + 1:self._speed.stop] = x0[3:6]
         return self.prog.solve()
 
     def rollout(self, x0: np.ndarray, acc: np.ndarray) -> np.ndarray:
@@ -162,6 +171,8 @@ class NonlinearCatchPlanner:
             rate_step=c.body_rate_max * c.dt, angle_bound=self.tilt, v_max=c.v_max - v_margin,
             position_limit=c.position_limit, velocity_limit=c.velocity_limit)
         self._soft_weight, self._reg = soft_weight, reg
+        cs = c.catch_speed_max
+        self._catch_speed = None if cs is None else max(cs - v_margin, 0.0)
         self.replan_solves = replan_solves
         self.reset()
 
@@ -170,9 +181,10 @@ class NonlinearCatchPlanner:
         self._prev_step, self._cursor = None, 0
 
     def _program(self, k: int) -> _PlanProgram:
-        key = (self.lim, k, self._soft_weight, self._reg)
+        key = (self.lim, k, self._soft_weight, self._reg, self._catch_speed)
         if key not in _PROGRAMS:  # shared by planners of the same model (one per sub-env)
-            _PROGRAMS[key] = _PlanProgram(self.lim, k, self._soft_weight, self._reg)
+            _PROGRAMS[key] = _PlanProgram(self.lim, k, self._soft_weight, self._reg,
+                                          self._catch_speed)
         return _PROGRAMS[key]
 
     def plan(self, x: np.ndarray, steps_left: int) -> CatchPlan:
@@ -202,15 +214,18 @@ class NonlinearCatchPlanner:
             bare += res.solve_time
             if not res.ok:
                 continue
-            dist = res.x[self._program(k).t]
-            if best is None or dist < best[1]:
-                best = (k, dist, res.x)
-            if dist <= self.accept * radius:
+            prog = self._program(k)
+            slack = res.x[prog.s]
+            score = res.x[prog.t] + self._soft_weight * slack
+            # a plan that needs the eq. 15 / catch-speed slack is no catch
+            caught = res.x[prog.t] <= self.accept * radius and slack <= 1e-4
+            if best is None or score < best[1]:
+                best = (k, score, res.x, caught)
+            if caught:
                 break
         if best is None:
             return self._fallback(x, bare, iters)
-        k, dist, sol = best
-        caught = dist <= self.accept * radius
+        k, _, sol, caught = best
         self._prev_step = k
         prog = self._program(k)
         acc = sol[prog.A].reshape(k, 3)

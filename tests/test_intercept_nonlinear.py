@@ -106,3 +106,19 @@ def test_bad_input_raises():
         NonlinearCatchPlanner("model")
     with pytest.raises(ValueError, match="accept"):
         NonlinearCatchPlanner(linear_model(CFG), accept=-1.0)
+
+
+def test_catch_speed_bound_is_honoured():
+    """With catch_speed_max set, the closed loop's contact happens below it (plant roll-out)."""
+    env = BallCatchEnv(dynamics="nonlinear", catch_speed_max=3.0)
+    cfg = env.model.config
+    planner = NonlinearCatchPlanner(env.model)
+    x = start_state(-2.0, 0.0, 3.0)  # without the bound the planner meets the ball at ~8.6 m/s
+    for step in range(cfg.max_episode_steps):
+        u = planner.plan(x, cfg.max_episode_steps - step).u0
+        nxt, _, hit, _, speed = nonlinear_step(x[:, None], u[:, None], cfg.dt, cfg.plant_substeps,
+                                               cfg.catch_radius)
+        if hit[0]:
+            break
+        x = nxt[:, 0]
+    assert hit[0] and speed[0] <= 3.0
