@@ -3,8 +3,9 @@
 Runs :class:`controllers.intercept_nonlinear.NonlinearCatchPlanner` on
 ``BallCatchVectorEnv(dynamics="nonlinear", p_y0_range=(0, 0))`` from the grid's starts and
 counts catches (``info["is_success"]``) and catches within eq. 15 (episodes whose
-``constraint_violations`` stay 0). Prints the per-step compute (median, p95) beside the
-bare Clarabel solve time of the same steps, and writes one CSV row per cell.
+``constraint_violations`` stay 0). Prints the per-step compute (median, p95; wall and
+process CPU time of ``plan()``) beside the bare Clarabel solve time of the same steps, and
+writes one CSV row per cell.
 
     python -m benchmarks.intercept_eval --grid paper --workers 2 --out results/intercept_nl.csv
 """
@@ -30,10 +31,11 @@ FIELDS = ("p_z0", "p_x0", "v_bz", "success", "in_eq15", "violations", "steps", "
 
 
 def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs: dict | None = None
-              ) -> tuple[list[dict], np.ndarray, np.ndarray]:
+              ) -> tuple[list[dict], np.ndarray, np.ndarray, np.ndarray]:
     """Run one episode per cell (rows p_z0, p_x0, v_bz) in one vector env.
 
-    Returns the per-cell rows, and per planning call its wall time and bare solve time (s).
+    Returns the per-cell rows, and per planning call its wall time, its process CPU time
+    and the bare solve time (s). On a shared machine the CPU time is the steadier measure.
     """
     from controllers.intercept_nonlinear import NonlinearCatchPlanner
 
@@ -48,13 +50,14 @@ def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs:
     rows = [dict(zip(FIELDS[:3], map(float, c)), success=False, in_eq15=False, violations=0,
                  steps=steps_max, catch_time=np.nan, catch_speed=np.nan, min_distance=np.inf,
                  fallbacks=0) for c in cells]
-    wall, bare = [], []
+    wall, cpu, bare = [], [], []
     for step in range(steps_max):
         actions = np.zeros((n, 3), dtype=np.float32)
         for i in np.flatnonzero(live):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plan = planners[i].plan(obs[i].astype(np.float64), steps_max - step)
             wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             bare.append(plan.solve_time)
             rows[i]["fallbacks"] += plan.status == "fallback"
             actions[i] = np.clip(model.to_normalized(plan.u0), -1.0, 1.0)
@@ -73,7 +76,7 @@ def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs:
                     r["catch_speed"] = float(info["catch_speed"][i])
         if not live.any():
             break
-    return rows, np.array(wall), np.array(bare)
+    return rows, np.array(wall), np.array(cpu), np.array(bare)
 
 
 def _chunk(args):
@@ -99,18 +102,20 @@ def main(argv: list[str] | None = None) -> dict:
         cells = cells[: args.limit]
     chunks = [(cells[i:i + args.chunk], None, planner_kwargs)
               for i in range(0, len(cells), args.chunk)]
-    rows, walls, bares = [], [], []
+    rows, walls, cpus, bares = [], [], [], []
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        for r, w, b in tqdm(pool.map(_chunk, chunks), total=len(chunks), desc="chunks"):
+        for r, w, c, b in tqdm(pool.map(_chunk, chunks), total=len(chunks), desc="chunks"):
             rows += r
             walls.append(w)
+            cpus.append(c)
             bares.append(b)
-    wall, bare = np.concatenate(walls) * 1e3, np.concatenate(bares) * 1e3
+    wall, cpu, bare = (np.concatenate(v) * 1e3 for v in (walls, cpus, bares))
     summary = {
         "cells": len(rows), "catches": sum(r["success"] for r in rows),
         "catches_eq15": sum(r["in_eq15"] for r in rows),
         "fallbacks": sum(r["fallbacks"] for r in rows),
         "step_ms_median": float(np.median(wall)), "step_ms_p95": float(np.percentile(wall, 95)),
+        "step_cpu_ms_median": float(np.median(cpu)), "step_cpu_ms_p95": float(np.percentile(cpu, 95)),
         "solve_ms_median": float(np.median(bare)), "solve_ms_p95": float(np.percentile(bare, 95)),
         "mean_catch_speed": float(np.nanmean([r["catch_speed"] for r in rows if r["in_eq15"]] or [np.nan])),
     }

@@ -26,7 +26,7 @@ def _random_states(n, seed=0):
 
 def test_closed_loop_catches_within_eq15():
     cells = np.array([(-0.5, 0.3, 3.0), (2.0, 2.0, 6.0), (-2.0, 0.0, 3.0), (4.0, -2.0, 8.0)])
-    rows, wall, bare = run_cells(cells)
+    rows, wall, _, bare = run_cells(cells)
     assert all(r["success"] and r["violations"] == 0 and r["fallbacks"] == 0 for r in rows)
     assert len(wall) == len(bare) > 0 and np.all(bare <= wall)
 
@@ -122,3 +122,15 @@ def test_catch_speed_bound_is_honoured():
             break
         x = nxt[:, 0]
     assert hit[0] and speed[0] <= 3.0
+
+
+def test_pickles_and_plans_the_same():
+    import pickle
+
+    planner = NonlinearCatchPlanner(MODEL)
+    x = start_state(-0.5, 0.3, 3.0)
+    first = planner.plan(x, 30)
+    clone = pickle.loads(pickle.dumps(planner))
+    clone.reset()
+    planner.reset()
+    np.testing.assert_array_equal(clone.plan(x, 30).u0, first.u0)
