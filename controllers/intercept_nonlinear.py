@@ -178,7 +178,7 @@ class NonlinearCatchPlanner:
 
     def reset(self) -> None:
         """Forget the previous plan (call between episodes)."""
-        self._prev_step, self._cursor = None, 0
+        self._prev_step, self._cursor = None, None
 
     def _program(self, k: int) -> _PlanProgram:
         key = (self.lim, k, self._soft_weight, self._reg, self._catch_speed)
@@ -239,8 +239,9 @@ class NonlinearCatchPlanner:
 
     def _candidates(self, x: np.ndarray, steps_left: int):
         """Catch steps to try, lazily: the previous plan's step minus one first, then the
-        steps that pass the per-axis test, from a cursor that moves on every step (a start
-        without a catch tries different steps over time instead of all at once)."""
+        steps that pass the per-axis test, in order of catch time, going on after the last
+        one tried on earlier steps and wrapping around (so a start without a catch works
+        through all its candidate catch times over a few steps, two solves per step)."""
         prev = self._prev_step
         first = prev - 1 if prev is not None and 1 <= prev - 1 <= steps_left else None
         if first is not None:
@@ -249,10 +250,12 @@ class NonlinearCatchPlanner:
         rest = [int(k) + 1 for k in np.flatnonzero(ok) if int(k) + 1 != first]
         if not rest and first is None:
             rest = [steps_left]
-        if rest and prev is not None:
-            self._cursor = (self._cursor + 1) % len(rest)
-            rest = rest[self._cursor:] + rest[:self._cursor]
-        yield from rest
+        if self._cursor is not None:  # the cursor counts steps from the catch to the episode end
+            start = next((i for i, k in enumerate(rest) if steps_left - k < self._cursor), 0)
+            rest = rest[start:] + rest[:start]
+        for k in rest:
+            self._cursor = steps_left - k
+            yield k
 
     def _attitude(self, x: np.ndarray, acc: np.ndarray) -> np.ndarray:
         """Thrust and body rates that realize the planned first acceleration (module docstring)."""
