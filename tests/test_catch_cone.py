@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, start_state
+from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, nonlinear_step, start_state
 from controllers import LQRController, MPCController
 from controllers.catch.cone import ConeRelaxation, cone_catchable
 from controllers.catch.thrust_set import box_normals, direction, set_rhs, support
@@ -161,3 +161,37 @@ def test_the_plants_own_catch_lies_in_the_relaxation():
         assert prog.set_start(start_state(*cell))
         res = prog.solve_catch(t - (k - 1) * CONFIG.dt)
         assert res.ok and res.distance <= CONFIG.catch_radius + 1e-6
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_relaxation_contains_random_plant_trajectories(seed):
+    """Every point of the env's sub-step segments in the last step is a point of the relaxation.
+
+    The relaxation is translation invariant in p, so moving the start by -q makes "q is a
+    relaxed catch point at time tau" read "the relaxed closest approach at tau is 0"."""
+    rng = np.random.default_rng(seed)
+    cfg, k = CONFIG, 6
+    relax = ConeRelaxation(cfg, "free")
+    x0 = start_state(*rng.uniform(-1.0, 1.0, 2), rng.uniform(-3.0, 3.0))
+    x0[3:5] = rng.uniform(-1.0, 1.0, 2)
+    u = np.c_[rng.uniform(0, cfg.thrust_max, k), rng.uniform(-1, 1, (k, 2)) * cfg.body_rate_max]
+    if seed == 0:  # full thrust straight up: the trajectory runs on the relaxation's boundary
+        u = np.tile([cfg.thrust_max, 0.0, 0.0], (k, 1))
+    h, n_sub = cfg.dt / cfg.plant_substeps, cfg.plant_substeps
+    x = x0[:, None]
+    for j in range(k - 1):
+        x = nonlinear_step(x, u[j][:, None], cfg.dt, n_sub, cfg.catch_radius)[0]
+    points = [x[:3, 0]]
+    for _ in range(n_sub):  # the env's sub-steps of the last step, one at a time
+        x = nonlinear_step(x, u[k - 1][:, None], h, 1, cfg.catch_radius)[0]
+        points.append(x[:3, 0])
+    prog = relax.program(k)
+    for i in range(n_sub):
+        for s in (0.0, 0.3, 0.5):
+            q = (1 - s) * points[i] + s * points[i + 1]
+            shifted = x0.copy()
+            shifted[:3] -= q
+            assert prog.set_start(shifted)
+            res = prog.solve_catch((i + s) * h)
+            assert res.ok and res.distance <= 1e-5, (i, s, res.distance)
+            assert np.linalg.norm(q) > 1e-3  # a real test: q is not the ball itself
