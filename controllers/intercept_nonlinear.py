@@ -8,13 +8,15 @@ Design (the thrust-cone point-mass plan of powered-descent guidance, plus an att
   step j can reach*: the mid-step angles reachable from the current angles at the rate
   bound, within eq. 15's tilt. So the plan knows that the tilt changes only
   body_rate_max * dt per step. Eq. 15's |vx|, |vy| <= v_max (with a margin) hold at
-  every sample, softened by an exact L1 penalty; the failure bounds are hard. The
-  objective is the distance |p(k)| (second-order cone) plus a small input regularization.
+  every sample, softened by an exact L1 penalty (with ``catch_speed_max`` set, so is
+  |v(k)| <= catch_speed_max); the failure bounds (20 m, 40 m/s) are not modelled. The
+  objective is the distance |p(k)| (second-order cone) plus a small input regularization;
+  a plan that needs the slack is no catch.
 - Catch step. On an episode's first step the steps that pass a per-axis reachability
   test are tried in order, up to ``max_solves`` solves; later, the previous plan's step
-  minus one first, then others from a rotating cursor, up to ``replan_solves``. The first
-  plan whose distance is within ``accept * catch_radius`` is taken ("catch"); otherwise
-  the closest plan ("closest").
+  minus one first, then the catch times not tried yet after the last one tried (wrapping
+  around), up to ``replan_solves``. The first plan whose distance is within
+  ``accept * catch_radius`` is taken ("catch"); otherwise the closest plan ("closest").
 - Attitude layer. f = |a_0|; the planned direction gives the mid-step angles
   (theta_m, phi_m) and the rates 2 (theta_m - theta) / dt, clipped to the rate box and to
   |theta(1)| <= tilt_max. At low thrust the direction of the next planned thrust that
