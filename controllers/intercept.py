@@ -32,6 +32,7 @@ from .catch.linear import SEGMENT_POINTS
 from .catch.planner import LinearCatchPlanner
 from .catch.program import CatchCost, check_rules
 from .catch.types import CatchPlan
+from .intercept_nonlinear import NonlinearCatchPlanner
 
 __all__ = ["InterceptInfo", "InterceptMPC"]
 
@@ -62,16 +63,6 @@ class _Row:
     planner: Any
     steps: int = 0
     predicted: np.ndarray | None = None  # the plan's x(1), what the next observation should be
-
-
-def _nonlinear_planner(model: LinearModel, options: dict[str, Any]) -> Any:
-    try:
-        from .intercept_nonlinear import NonlinearCatchPlanner
-    except ImportError as exc:
-        raise NotImplementedError(
-            "InterceptMPC on the nonlinear plant needs controllers.intercept_nonlinear."
-            f"NonlinearCatchPlanner, which is not installed: {exc}") from None
-    return NonlinearCatchPlanner(model, **options)
 
 
 class InterceptMPC(Controller):
@@ -117,7 +108,7 @@ class InterceptMPC(Controller):
         self.max_steps = model.config.max_episode_steps
         self.jump_tol = float(jump_tol)
         if model.dynamics == "nonlinear":
-            self._new_planner = lambda: _nonlinear_planner(model, planner_options)
+            self._new_planner = lambda: NonlinearCatchPlanner(model, **planner_options)
         else:
             if planner_options:
                 raise TypeError(f"unknown option(s) for the linear planner: {sorted(planner_options)}")

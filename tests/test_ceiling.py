@@ -4,7 +4,6 @@ every controller with the exact ceiling (no catch where it says impossible)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 
 import numpy as np
 import pytest
@@ -19,7 +18,6 @@ from controllers import InterceptMPC, LQRController, MPCController
 
 CONFIG = BallCatchConfig(p_y0_range=(0.0, 0.0))
 SMALL = "p_z0=-2:2:3,p_x0=-1:1:3,v_bz=0:4:2"
-HAVE_CONE = importlib.util.find_spec("controllers.catch.cone") is not None
 
 
 def test_catchable_result():
@@ -49,10 +47,10 @@ def test_bad_input():
         compute_ceiling("unused", grid=SMALL, rules=["eq16"])
 
 
-@pytest.mark.skipif(HAVE_CONE, reason="the nonlinear relaxation is installed")
-def test_nonlinear_without_relaxation_is_a_clear_error():
-    with pytest.raises(NotImplementedError, match="controllers.catch.cone"):
-        catchable(CONFIG.replace(dynamics="nonlinear"), -1.0, 0.0, 3.0)
+def test_nonlinear_cell_gets_the_upper_bound():
+    r = catchable(CONFIG.replace(dynamics="nonlinear"), 0.3, 0.0, 3.0)
+    assert r.catchable and r.bound == "upper"
+    assert not catchable(CONFIG.replace(dynamics="nonlinear"), 1.0, 0.0, -1.0).catchable
 
 
 def test_grid_csv_cache_and_resume(tmp_path, monkeypatch):

@@ -3,7 +3,6 @@ prediction, fallbacks, the predict interface, pickling, determinism, episode tra
 
 from __future__ import annotations
 
-import importlib.util
 import pickle
 
 import numpy as np
@@ -167,8 +166,8 @@ def test_catch_speed_cap_is_honoured_in_closed_loop():
     assert caught >= 3
 
 
-@pytest.mark.skipif(importlib.util.find_spec("controllers.intercept_nonlinear") is not None,
-                    reason="the nonlinear planner is installed")
-def test_nonlinear_plant_without_its_planner_is_a_clear_error():
-    with pytest.raises(NotImplementedError, match="intercept_nonlinear"):
-        InterceptMPC(linear_model(BallCatchConfig(dynamics="nonlinear")))
+def test_nonlinear_plant_gets_the_nonlinear_planner():
+    from controllers.intercept_nonlinear import NonlinearCatchPlanner
+
+    ctrl = InterceptMPC(linear_model(BallCatchConfig(dynamics="nonlinear")))
+    assert isinstance(ctrl._new_planner(), NonlinearCatchPlanner)

@@ -22,6 +22,7 @@ import numbers
 
 from ballcatch_env import BallCatchConfig, start_state
 from controllers.catch import RULE_SETS, Catchability
+from controllers.catch.cone import cone_catchable
 from controllers.catch.linear import linear_catchability
 from controllers.catch.program import check_rules
 
@@ -29,17 +30,7 @@ __all__ = ["RULE_SETS", "Catchability", "catchable", "nonlinear_bound"]
 
 
 def nonlinear_bound():
-    """``cone_catchable(config, x0, rules) -> Catchability``, the nonlinear plant's upper bound.
-
-    Raises NotImplementedError while ``controllers.catch.cone`` (the outer thrust-cone
-    relaxation) is not part of the package.
-    """
-    try:
-        from controllers.catch.cone import cone_catchable
-    except ImportError as exc:
-        raise NotImplementedError(
-            "the nonlinear ceiling needs controllers.catch.cone.cone_catchable (the thrust-cone "
-            f"relaxation), which is not installed: {exc}") from None
+    """``cone_catchable(config, x0, rules) -> Catchability``, the nonlinear plant's upper bound."""
     return cone_catchable
 
 
@@ -71,8 +62,6 @@ def catchable(config: BallCatchConfig, p_z0: float, p_x0: float, v_bz: float, p_
         If ``config`` is not a BallCatchConfig.
     ValueError
         On unknown ``rules`` or a non-finite start.
-    NotImplementedError
-        For a nonlinear config while the relaxation module is missing.
     """
     if not isinstance(config, BallCatchConfig):
         raise TypeError(f"config must be a BallCatchConfig, got {type(config).__name__}")

@@ -57,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                env_kwargs=parse_env_kwargs(args.env_kwargs),
                                episodes_per_cell=args.episodes_per_cell, workers=args.workers,
                                progress=not args.no_progress)
-    except (ValueError, TypeError, NotImplementedError) as exc:
+    except (ValueError, TypeError) as exc:
         print(f"ballcatch-ceiling: error: {exc}", file=sys.stderr)
         return 2
     groups: dict[tuple[str, str, str], list[bool]] = {}
