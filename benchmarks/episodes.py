@@ -1,137 +1,28 @@
-"""Running the episodes of one chunk of grid cells for one controller and plant.
+"""The one episode runner every job uses: the success map, the training evaluation, the figures.
 
-All episodes of a chunk go through one :class:`ballcatch_env.BallCatchVectorEnv`, each
-sub-env pinned to its cell's initial condition and seeded with its episode's seed; only
-each sub-env's first episode is tracked. The controller sees the observations of the
-still-running episodes as one batch (``predict`` on (m, 8)); a controller whose
-``predict`` rejects batches is called once per observation instead. Either way the
-episodes equal those of single :class:`ballcatch_env.BallCatchEnv` instances reset with
-the same seed and options.
+:func:`run_episodes` runs one episode per sub-env of a vector env in lockstep: sub-env i
+is reset with ``seed + i`` and the given options (scalars or one value per sub-env), the
+policy sees the observations of the still-running episodes as one batch
+(:class:`PolicyCaller`), and each sub-env's first episode is tracked to its end. With
+:class:`ballcatch_env.BallCatchVectorEnv` (or gymnasium's ``SyncVectorEnv`` over single
+envs, which is how the figures render) the episodes equal those of single
+:class:`ballcatch_env.BallCatchEnv` instances reset with the same seed and options.
 """
 
 from __future__ import annotations
 
 import inspect
-import json
 import logging
-import math
-import sys
-import threading
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ballcatch_env import BallCatchVectorEnv
-
-from .policies import build_controller, controller_label, single_thread_torch
-
-__all__ = ["COLUMNS", "Chunk", "run_chunk", "PolicyCaller", "warm_up"]
+__all__ = ["EpisodeBatch", "PolicyCaller", "SingleEnvBatch", "run_episodes"]
 
 logger = logging.getLogger(__name__)
-
-# Column name -> type, in CSV order. ``cell_key`` identifies the cell's configuration in
-# the resume store (it is dropped from episodes.csv).
-COLUMNS: dict[str, type] = {
-    "controller": str, "dynamics": str, "cell": int, "episode": int,
-    "p_z0": float, "p_x0": float, "v_bz": float, "p_y0": float, "seed": int,
-    "success": int, "outcome": str, "steps": int, "catch_time": float, "catch_speed": float,
-    "min_distance": float, "constraint_violations": int,
-    "compute_ms_mean": float, "compute_ms_max": float, "fallbacks": int, "cell_key": str,
-}
-TIMING_COLUMNS = ("compute_ms_mean", "compute_ms_max")
-
-
-@dataclass(frozen=True)
-class Chunk:
-    """A unit of work: some cells, all their episodes, one controller, one plant.
-
-    Attributes
-    ----------
-    controller : str
-        Controller spec (see :mod:`benchmarks.policies`).
-    dynamics : str
-        ``"linear"`` or ``"nonlinear"``.
-    env_kwargs : str
-        JSON of the other :class:`ballcatch_env.BallCatchConfig` fields (sorted keys).
-    cells : tuple
-        ``(cell_index, p_z0, p_x0, v_bz)`` per cell.
-    seeds : tuple
-        Per cell, the tuple of its episodes' seeds.
-    keys : tuple
-        Per cell, its key in the resume store.
-    """
-
-    controller: str
-    dynamics: str
-    env_kwargs: str
-    cells: tuple[tuple[int, float, float, float], ...]
-    seeds: tuple[tuple[int, ...], ...]
-    keys: tuple[str, ...]
-
-    @property
-    def n_episodes(self) -> int:
-        return sum(len(s) for s in self.seeds)
-
-
-_CONTROLLERS: dict[tuple[str, str, str], Any] = {}
-# Terminal sets other processes computed (controllers.sets.cached_admissible_sets()),
-# handed over before the next controller is built here.
-_SHARED_SETS: dict[str, Any] = {}
-_SHARED_LOCK = threading.Lock()
-
-
-def share_sets(sets: dict[str, Any] | None) -> None:
-    """Remember terminal sets another process computed, for the controllers built here next."""
-    if sets:
-        with _SHARED_LOCK:
-            _SHARED_SETS.update(sets)
-
-
-def _adopt_shared_sets() -> None:
-    with _SHARED_LOCK:
-        sets = dict(_SHARED_SETS)
-        _SHARED_SETS.clear()
-    if sets:
-        from controllers.sets import add_admissible_sets
-
-        add_admissible_sets(sets)
-
-
-def _controller(chunk: Chunk, model: Any) -> Any:
-    """The chunk's controller, built once per process and configuration."""
-    key = (chunk.controller, chunk.dynamics, chunk.env_kwargs)
-    if key not in _CONTROLLERS:
-        _adopt_shared_sets()
-        _CONTROLLERS[key] = build_controller(chunk.controller, model, chunk.dynamics)
-    policy = _CONTROLLERS[key]
-    single_thread_torch()  # per thread: chunks may run in a fresh thread with a cached policy
-    from controllers import Controller
-
-    if isinstance(policy, Controller):
-        policy.reset()
-    return policy
-
-
-def warm_up(configs: list[tuple[str, str, str]]) -> dict[str, Any]:
-    """Build (and cache) the controllers of ``(spec, dynamics, env_kwargs JSON)`` ahead of the chunks.
-
-    Errors are left for the chunks to report. Returns the terminal sets computed in
-    this process (for :func:`share_sets` in another), empty if none.
-    """
-    for spec, dynamics, env_kwargs in configs:
-        key = (spec, dynamics, env_kwargs)
-        if key in _CONTROLLERS:
-            continue
-        try:
-            model = BallCatchVectorEnv(num_envs=1, dynamics=dynamics, use_numba=False,
-                                       **json.loads(env_kwargs)).model
-            _CONTROLLERS[key] = build_controller(spec, model, dynamics)
-        except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
-            logger.debug("warm-up of %s (%s) failed: %s", spec, dynamics, exc)
-    sets = sys.modules.get("controllers.sets")
-    return sets.cached_admissible_sets() if sets is not None else {}
 
 
 class PolicyCaller:
@@ -196,6 +87,10 @@ class PolicyCaller:
             if self.batched:
                 raise ValueError(f"predict returned actions of shape {actions.shape} for {m} observations")
             self.batched = False
+        return self._one_by_one(obs, start)
+
+    def _one_by_one(self, obs: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = len(obs)
         actions = np.empty((m, 3))
         ms = np.empty(m)
         fb = np.zeros(m, dtype=bool)
@@ -211,115 +106,190 @@ class PolicyCaller:
         return actions, ms, fb
 
 
+class _FunctionPolicy:
+    """``predict`` around a plain function of a batch of observations (the training evaluation's)."""
+
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray]) -> None:
+        self.fn = fn
+
+    def predict(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(self.fn(obs), dtype=np.float32).reshape(len(obs), 3)
+
+
+class SingleEnvBatch:
+    """One gymnasium env behind the vector interface :func:`run_episodes` uses (num_envs = 1).
+
+    Unlike gymnasium's ``SyncVectorEnv`` it neither owns nor closes the env, so a
+    caller's env (one that renders, say) can run several batches.
+    """
+
+    num_envs = 1
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.max_episode_steps = int(env.unwrapped.config.max_episode_steps)
+
+    def reset(self, seed: int | None = None, options: Mapping[str, Any] | None = None) -> tuple:
+        obs, info = self.env.reset(seed=seed, options=options)
+        return np.asarray(obs)[None], {k: np.array([v]) for k, v in info.items()}
+
+    def step(self, actions: np.ndarray) -> tuple:
+        obs, reward, term, trunc, info = self.env.step(actions[0])
+        return (np.asarray(obs)[None], np.array([reward]), np.array([term]), np.array([trunc]),
+                {k: np.array([v]) for k, v in info.items()})
+
+
 def _fallbacks(info: list, m: int) -> np.ndarray:
     if len(info) != m:
         return np.zeros(m, dtype=bool)
     return np.array([bool(getattr(r, "fallback", False)) for r in info])
 
 
-def _contiguous_runs(seeds: list[int]) -> list[tuple[int, int]]:
-    """(begin, end) index ranges over which the seeds increase by one."""
-    runs, begin = [], 0
-    for i in range(1, len(seeds) + 1):
-        if i == len(seeds) or seeds[i] != seeds[i - 1] + 1:
-            runs.append((begin, i))
-            begin = i
-    return runs
+@dataclass
+class EpisodeBatch:
+    """Per-episode results of :func:`run_episodes` (arrays of length n, one per sub-env).
+
+    Attributes
+    ----------
+    success, outcome, steps, returns
+        Caught or not; ``"caught"``, ``"out_of_bounds"`` or ``"truncated"``; steps taken;
+        undiscounted return.
+    catch_time, catch_speed
+        From the catching step's info (NaN without a catch).
+    min_distance, constraint_violations
+        Closest approach over the episode; the env's count of eq. 15 violations at its end.
+    p_y0
+        The drawn (or pinned) lateral offset of each start.
+    compute_ms_mean, compute_ms_max, fallbacks
+        Time per ``predict`` call per observation; steps where the controller reported a fallback.
+    states, actions
+        With ``record=True``: observations (n, T + 1, 8) and the actions applied (n, T, 3),
+        NaN after an episode's end; None otherwise.
+    """
+
+    success: np.ndarray
+    outcome: np.ndarray
+    steps: np.ndarray
+    returns: np.ndarray
+    catch_time: np.ndarray
+    catch_speed: np.ndarray
+    min_distance: np.ndarray
+    constraint_violations: np.ndarray
+    p_y0: np.ndarray
+    compute_ms_mean: np.ndarray
+    compute_ms_max: np.ndarray
+    fallbacks: np.ndarray
+    states: np.ndarray | None = None
+    actions: np.ndarray | None = None
 
 
-def run_chunk(chunk: Chunk) -> list[dict[str, Any]]:
-    """Run every episode of ``chunk``.
+class _Tally:
+    """Running per-episode totals while the batch steps."""
+
+    def __init__(self, n: int, horizon: int, obs: np.ndarray, record: bool) -> None:
+        self.active = np.ones(n, dtype=bool)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.returns = np.zeros(n)
+        self.min_dist = np.full(n, np.inf)
+        self.ms_sum, self.ms_max = np.zeros(n), np.zeros(n)
+        self.fallbacks = np.zeros(n, dtype=np.int64)
+        self.success = np.zeros(n, dtype=bool)
+        self.catch_time, self.catch_speed = np.full(n, np.nan), np.full(n, np.nan)
+        self.violations = np.zeros(n, dtype=np.int64)
+        self.outcome = np.full(n, "truncated", dtype=object)
+        self.states = self.actions = None
+        if record:
+            self.states = np.full((n, horizon + 1, 8), np.nan)
+            self.actions = np.full((n, horizon, 3), np.nan)
+            self.states[:, 0] = obs
+
+    def policy_step(self, idx: np.ndarray, t: int, actions: np.ndarray, ms: np.ndarray,
+                    fb: np.ndarray) -> None:
+        self.ms_sum[idx] += ms
+        self.ms_max[idx] = np.maximum(self.ms_max[idx], ms)
+        self.fallbacks[idx] += fb
+        if self.actions is not None:
+            self.actions[idx, t] = actions
+
+    def env_step(self, idx: np.ndarray, t: int, obs: np.ndarray, reward: np.ndarray, term: np.ndarray,
+                 trunc: np.ndarray, info: Mapping[str, Any]) -> None:
+        n = len(self.active)
+        self.steps[idx] += 1
+        self.returns[idx] += np.asarray(reward, dtype=np.float64)[idx]
+        self.min_dist[idx] = np.minimum(self.min_dist[idx], np.asarray(info["distance"])[idx])
+        if self.states is not None:
+            self.states[idx, t + 1] = obs[idx]
+        ended = idx[(term | trunc)[idx]]
+        caught = np.asarray(info["is_success"], dtype=bool)
+        hit = ended[caught[ended]]
+        self.success[hit] = True
+        self.catch_time[hit] = np.asarray(info.get("catch_time", np.full(n, np.nan)))[hit]
+        self.catch_speed[hit] = np.asarray(info.get("catch_speed", np.full(n, np.nan)))[hit]
+        self.violations[ended] = np.asarray(info["constraint_violations"])[ended]
+        self.outcome[ended] = np.where(caught[ended], "caught",
+                                       np.where(term[ended], "out_of_bounds", "truncated"))
+        self.active[ended] = False
+
+    def result(self, p_y0: np.ndarray) -> EpisodeBatch:
+        return EpisodeBatch(
+            success=self.success, outcome=self.outcome, steps=self.steps, returns=self.returns,
+            catch_time=self.catch_time, catch_speed=self.catch_speed, min_distance=self.min_dist,
+            constraint_violations=self.violations, p_y0=p_y0,
+            compute_ms_mean=self.ms_sum / np.maximum(self.steps, 1), compute_ms_max=self.ms_max,
+            fallbacks=self.fallbacks, states=self.states, actions=self.actions)
+
+
+def run_episodes(env: Any, policy: Any, seed: int | None = None, options: Mapping[str, Any] | None = None,
+                 record: bool = False, horizon: int | None = None,
+                 on_step: Callable[[], None] | None = None) -> EpisodeBatch:
+    """Run the first episode of every sub-env of ``env`` to its end.
 
     Parameters
     ----------
-    chunk : Chunk
+    env : gymnasium.vector.VectorEnv
+        E.g. :class:`ballcatch_env.BallCatchVectorEnv`; sub-env i is reset with ``seed + i``.
+    policy : object with ``predict``, PolicyCaller, or callable
+        A callable maps a batch of observations (m, 8) to actions (m, 3).
+    seed : int, optional
+        Seed of sub-env 0.
+    options : mapping, optional
+        Reset options (``p_z0``, ``p_x0``, ``v_bz``, ``p_y0``: scalars or arrays (num_envs,)).
+    record : bool
+        Keep every observation and action (:attr:`EpisodeBatch.states`, ``actions``).
+    horizon : int, optional
+        Step limit of the loop; default ``env.max_episode_steps`` (the env truncates anyway).
+    on_step : callable, optional
+        Called after the reset and after every step (the figures render frames there).
 
     Returns
     -------
-    list of dict
-        One row per episode with the keys of :data:`COLUMNS`, in cell then episode order.
+    EpisodeBatch
     """
-    env_kwargs = json.loads(chunk.env_kwargs)
-    episodes = [(c, k, e, s) for c, k, seeds in zip(chunk.cells, chunk.keys, chunk.seeds)
-                for e, s in enumerate(seeds)]
-    rows: list[dict[str, Any]] = []
-    seeds = [ep[3] for ep in episodes]
-    for begin, end in _contiguous_runs(seeds):
-        rows.extend(_run_batch(chunk, env_kwargs, episodes[begin:end]))
-    return rows
-
-
-def _run_batch(chunk: Chunk, env_kwargs: dict[str, Any], episodes: list) -> list[dict[str, Any]]:
-    n = len(episodes)
-    # numpy, not the numba kernels: at <= ~64 envs x 30 steps per chunk they would save
-    # ~1.5 ms per chunk but cost ~0.4 s per process to import and load (same results).
-    env = BallCatchVectorEnv(num_envs=n, dynamics=chunk.dynamics, use_numba=False, **env_kwargs)
-    caller = PolicyCaller(_controller(chunk, env.model))
-    cells = np.array([ep[0][1:] for ep in episodes])  # (n, 3): p_z0, p_x0, v_bz
-    obs, info = env.reset(seed=episodes[0][3],
-                          options={"p_z0": cells[:, 0], "p_x0": cells[:, 1], "v_bz": cells[:, 2]})
-    p_y0 = info["p_y0"].copy()
-    active = np.ones(n, dtype=bool)
-    steps = np.zeros(n, dtype=np.int64)
-    min_dist = np.full(n, np.inf)
-    ms_sum, ms_max = np.zeros(n), np.zeros(n)
-    fallbacks = np.zeros(n, dtype=np.int64)
-    success = np.zeros(n, dtype=bool)
-    catch_time, catch_speed = np.full(n, np.nan), np.full(n, np.nan)
-    violations = np.zeros(n, dtype=np.int64)
-    outcome = np.full(n, "truncated", dtype=object)
-    for t in range(env.max_episode_steps):
-        idx = np.flatnonzero(active)
+    if isinstance(policy, PolicyCaller):
+        caller = policy
+    elif callable(getattr(policy, "predict", None)):
+        caller = PolicyCaller(policy)
+    elif callable(policy):
+        caller = PolicyCaller(_FunctionPolicy(policy))
+    else:
+        raise TypeError(f"policy {type(policy).__name__} has no predict method and is not callable")
+    n = env.num_envs
+    horizon = int(horizon if horizon is not None else getattr(env, "max_episode_steps", 10_000))
+    obs, info = env.reset(seed=seed, options=dict(options) if options else None)
+    p_y0 = np.asarray(info["p_y0"], dtype=np.float64).copy() if "p_y0" in info else np.full(n, np.nan)
+    tally = _Tally(n, horizon, obs, record)
+    if on_step is not None:
+        on_step()
+    for t in range(horizon):
+        idx = np.flatnonzero(tally.active)
         acts, ms, fb = caller(obs[idx], episode_start=t == 0)
         actions = np.zeros((n, 3), dtype=np.float32)
         actions[idx] = acts
-        ms_sum[idx] += ms
-        ms_max[idx] = np.maximum(ms_max[idx], ms)
-        fallbacks[idx] += fb
-        obs, _, term, trunc, info = env.step(actions)
-        steps[idx] += 1
-        min_dist[idx] = np.minimum(min_dist[idx], info["distance"][idx])
-        ended = idx[(term | trunc)[idx]]
-        hit = ended[info["is_success"][ended]]
-        success[hit] = True
-        catch_time[hit] = info["catch_time"][hit]
-        catch_speed[hit] = info["catch_speed"][hit]
-        violations[ended] = info["constraint_violations"][ended]
-        outcome[ended] = np.where(info["is_success"][ended], "caught",
-                                  np.where(term[ended], "out_of_bounds", "truncated"))
-        active[ended] = False
-        if not active.any():
+        tally.policy_step(idx, t, actions[idx], ms, fb)
+        obs, reward, term, trunc, info = env.step(actions)
+        tally.env_step(idx, t, obs, reward, term, trunc, info)
+        if on_step is not None:
+            on_step()
+        if not tally.active.any():
             break
-    env.close()
-    label = controller_label(chunk.controller)
-    rows = []
-    for i, ((cell, z, x, v), key, e, seed) in enumerate(episodes):
-        rows.append({
-            "controller": label, "dynamics": chunk.dynamics, "cell": int(cell), "episode": int(e),
-            "p_z0": float(z), "p_x0": float(x), "v_bz": float(v), "p_y0": float(p_y0[i]),
-            "seed": int(seed), "success": int(success[i]), "outcome": str(outcome[i]),
-            "steps": int(steps[i]), "catch_time": float(catch_time[i]),
-            "catch_speed": float(catch_speed[i]), "min_distance": float(min_dist[i]),
-            "constraint_violations": int(violations[i]),
-            "compute_ms_mean": float(ms_sum[i] / max(steps[i], 1)), "compute_ms_max": float(ms_max[i]),
-            "fallbacks": int(fallbacks[i]), "cell_key": key,
-        })
-    return rows
-
-
-def parse_row(raw: dict[str, str]) -> dict[str, Any]:
-    """Typed row from a CSV row of strings (``COLUMNS`` order and types)."""
-    row: dict[str, Any] = {}
-    for name, typ in COLUMNS.items():
-        if name not in raw:
-            raise ValueError(f"row lacks column {name!r}")
-        value = raw[name]
-        row[name] = float(value) if typ is float else (int(value) if typ is int else value)
-    return row
-
-
-def format_value(value: Any) -> str:
-    """CSV text of a value; floats round-trip exactly (``repr``)."""
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else repr(value)
-    return str(value)
+    return tally.result(p_y0)

@@ -20,6 +20,8 @@ from matplotlib.figure import Figure
 import ballcatch_env  # noqa: F401  (registers BallCatch-v0)
 from ballcatch_env import ENV_ID
 
+from ..episodes import SingleEnvBatch, run_episodes
+
 __all__ = ["DEFAULT_CASE", "PRESETS", "SEED", "DPI", "Rollout", "make_env", "rollout",
            "new_figure", "save_figure", "plot_until_catch", "case_label", "catch_label", "presets_arg"]
 
@@ -111,33 +113,23 @@ def rollout(env: gym.Env, controller: Any, options: Mapping[str, float] | None =
     opts = dict(DEFAULT_CASE if options is None else options)
     if hasattr(controller, "reset"):
         controller.reset()
-    model = env.unwrapped.model
-    obs, _ = env.reset(seed=seed, options=opts)
-    states = [np.asarray(obs, dtype=np.float64)]
-    inputs: list[np.ndarray] = []
-    frames = [env.render()] if render else None
-    info: dict[str, Any] = {}
-    done = False
-    while not done:
-        action = np.asarray(controller.predict(obs)[0], dtype=np.float32)
-        obs, _, terminated, truncated, info = env.step(action)
-        inputs.append(model.to_physical(np.clip(action, -1.0, 1.0)))
-        states.append(np.asarray(obs, dtype=np.float64))
-        if render:
-            frames.append(env.render())
-        done = terminated or truncated
+    frames: list[np.ndarray] | None = [] if render else None
+    res = run_episodes(SingleEnvBatch(env), controller, seed=seed, options=opts, record=True,
+                       on_step=(lambda: frames.append(env.render())) if render else None)
+    n = int(res.steps[0])
+    x = res.states[0, :n + 1]
+    inputs = env.unwrapped.model.to_physical(np.clip(res.actions[0, :n], -1.0, 1.0))
     dt = float(env.unwrapped.config.dt)
-    x = np.array(states)
     t = dt * np.arange(len(x))
-    success = bool(info.get("is_success", False))
-    catch_time = float(info["catch_time"]) if success else None
+    success = bool(res.success[0])
+    catch_time = float(res.catch_time[0]) if success else None
     catch_state = None
     if success:
         s = float(np.clip((catch_time - t[-2]) / dt, 0.0, 1.0))
         catch_state = x[-2] + s * (x[-1] - x[-2])
     logger.debug("rollout %s from %s: %d steps, success=%s, catch_time=%s",
-                 type(controller).__name__, opts, len(inputs), success, catch_time)
-    return Rollout(t=t, states=x, inputs=np.array(inputs).reshape(-1, 3), success=success,
+                 type(controller).__name__, opts, n, success, catch_time)
+    return Rollout(t=t, states=x, inputs=inputs.reshape(-1, 3), success=success,
                    catch_time=catch_time, catch_state=catch_state, frames=frames)
 
 

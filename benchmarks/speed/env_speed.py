@@ -1,6 +1,6 @@
 """Env speed against gymnasium's CartPole, measured in the same run.
 
-    python -m benchmarks.env_speed [--steps 20000] [--num-envs 4096]
+    python -m benchmarks.speed.env_speed [--steps 20000] [--num-envs 4096]
 
 Prints the single env's time per step as a ratio to ``CartPole-v1`` (goal <= 1.0) and
 the vector env's env-steps/s at ``--num-envs`` (with the numba kernel where installed, and

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Polygon as PolygonPatch
 
-from ballcatch_env import BallCatchConfig, linear_model
+from ballcatch_env import BallCatchConfig, linear_model, start_state
 from controllers import (
     LQRController,
     Polytope,
@@ -26,14 +26,14 @@ from controllers import (
     terminal_set,
 )
 
-from .fig_common import DEFAULT_CASE, new_figure, save_figure
+from .common import DEFAULT_CASE, new_figure, save_figure
 
 __all__ = ["fig_2", "fig_3", "fig_4", "FIG4_STATE", "terminal_sets", "slice_2d"]
 
 logger = logging.getLogger(__name__)
 
 #: Initial state of the paper's Fig. 4: px = -0.01, py = 0.01, pz = 0.01, vz = -0.1.
-FIG4_STATE = np.array([-0.01, 0.01, 0.01, 0.0, 0.0, -0.1, 0.0, 0.0])
+FIG4_STATE = start_state(p_z0=0.01, p_x0=-0.01, v_bz=0.1, p_y0=0.01)
 
 _XF_COLOR = "tab:blue"
 _X1_COLOR = "cyan"
@@ -86,8 +86,7 @@ def _draw(ax: Axes, vertices: np.ndarray, color: str, label: str, fill: bool = T
 
 
 def _default_state() -> np.ndarray:
-    c = DEFAULT_CASE
-    return np.array([c["p_x0"], c["p_y0"], c["p_z0"], 0.0, 0.0, -c["v_bz"], 0.0, 0.0])
+    return start_state(**DEFAULT_CASE)
 
 
 def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalSet]] | None = None) -> Path:

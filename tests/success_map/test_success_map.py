@@ -11,12 +11,24 @@ import bench_policies
 import numpy as np
 import pytest
 
-from ballcatch_env import BallCatchEnv
-from benchmarks.episodes import COLUMNS, TIMING_COLUMNS
-from benchmarks.executors import ChunkFailures, ResultStore
-from benchmarks.grid import PRESETS, parse_grid
-from benchmarks.policies import check_available, controller_label
-from benchmarks.success_map import CSV_COLUMNS, main, parse_env_kwargs, run_benchmark, seed_of
+from ballcatch_env import BallCatchConfig, BallCatchEnv
+from benchmarks.success_map import (
+    COLUMNS,
+    CSV_COLUMNS,
+    PRESETS,
+    TIMING_COLUMNS,
+    ChunkFailures,
+    Execution,
+    Plan,
+    ResultStore,
+    main,
+    parse_env_kwargs,
+    parse_grid,
+    parse_spec,
+    run_benchmark,
+    seed_of,
+)
+from benchmarks.success_map import workers as workers_module
 from controllers import LQRController
 
 TINY = "p_z0=-1:0:2,p_x0=0:1:2,v_bz=3:3:1"  # 2 x 2 x 1 cells
@@ -37,12 +49,21 @@ def untimed(rows: list[dict]) -> list[dict]:
     return [{k: nan(v) for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
 
 
+PLAN_KEYS = ("grid", "controllers", "dynamics", "episodes_per_cell", "seed", "env_kwargs", "chunk_cells",
+             "normalize")
+
+
+def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
+    parse_spec(spec).resolve(dynamics)
+
+
 def run(out: Path, **kw):
+    """A map on the TINY grid with lqr in this process, unless ``kw`` says otherwise."""
     kw.setdefault("grid", TINY)
     kw.setdefault("controllers", ["lqr"])
-    kw.setdefault("workers", 1)
-    kw.setdefault("progress", False)
-    return run_benchmark(out, **kw)
+    plan = Plan.build(**{k: kw.pop(k) for k in PLAN_KEYS if k in kw})
+    execution = Execution(kw.pop("executor", "local"), kw.pop("workers", 1), kw.pop("ray_address", None))
+    return run_benchmark(plan, out, execution, progress=False, **kw)
 
 
 # ------------------------------------------------------------------ grid parsing
@@ -253,41 +274,79 @@ def test_plugin_without_predict_raises(tmp_path):
         run(tmp_path / "y", controllers=["bench_policies:returns_none"])
 
 
-def test_sb3_zip_policy(tmp_path):
-    pytest.importorskip("stable_baselines3")
-    import controllers
-
-    try:
-        controllers.PPOPolicy  # noqa: B018
-    except (ImportError, AttributeError):
-        pytest.skip("controllers.PPOPolicy is not available yet")
+def _save_agent(path: Path, stats: Path | None) -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     venv = VecNormalize(DummyVecEnv([lambda: BallCatchEnv()]))
-    agent = PPO("MlpPolicy", venv, n_steps=64, batch_size=32, seed=0, device="cpu",
-                policy_kwargs={"net_arch": [8]})
-    bare = tmp_path / "bare_agent.zip"
-    normed = tmp_path / "normed_agent.zip"
-    agent.save(bare)
-    agent.save(normed)
-    venv.save(tmp_path / "normed_agent_vecnormalize.pkl")
-    res = run(tmp_path / "z", controllers=[str(bare), str(normed)])
-    assert {r["controller"] for r in res.rows} == {"bare_agent", "normed_agent"}
-    assert controller_label(str(bare)) == "bare_agent" and len(res.rows) == 8
-    # the bare zip acts on raw observations, the other through PPOPolicy and its statistics:
-    # replay an episode of each by hand
-    for label, replay in (("bare_agent", PPO.load(bare, device="cpu")),
-                          ("normed_agent", controllers.PPOPolicy.load(normed))):
-        r = [r for r in res.rows if r["controller"] == label][-1]
+    PPO("MlpPolicy", venv, n_steps=64, batch_size=32, seed=0, device="cpu",
+        policy_kwargs={"net_arch": [8]}).save(path)
+    if stats is not None:
+        stats.parent.mkdir(parents=True, exist_ok=True)
+        venv.obs_rms.mean[:] = np.linspace(-1.0, 1.0, 8)  # statistics that change the actions
+        venv.obs_rms.var[:] = 4.0
+        venv.save(stats)
+
+
+def _replay(res, label: str, policy) -> None:
+    """The stored rows of ``label`` equal hand-run episodes of ``policy``."""
+    for r in [r for r in res.rows if r["controller"] == label]:
         env = BallCatchEnv()
         obs, _ = env.reset(seed=r["seed"], options={k: r[k] for k in ("p_z0", "p_x0", "v_bz")})
         steps, done, dmin = 0, False, np.inf
         while not done:
-            obs, _, term, trunc, info = env.step(replay.predict(obs, deterministic=True)[0])
+            obs, _, term, trunc, info = env.step(policy.predict(obs, deterministic=True)[0])
             steps, done, dmin = steps + 1, term or trunc, min(dmin, info["distance"])
         assert (r["steps"], r["success"]) == (steps, int(info["is_success"]))
         assert r["min_distance"] == pytest.approx(dmin, rel=1e-6)
+
+
+def test_sb3_zip_policy(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    import controllers
+
+    bare, normed = tmp_path / "bare_agent.zip", tmp_path / "normed_agent.zip"
+    _save_agent(bare, None)
+    _save_agent(normed, tmp_path / "normed_agent_vecnormalize.pkl")
+    # an agent without statistics is refused, naming where they were looked for
+    with pytest.raises(ValueError, match="bare_agent_vecnormalize.pkl.*--no-normalize"):
+        run(tmp_path / "z", controllers=[str(bare)])
+    assert not (tmp_path / "z").exists()
+    res = run(tmp_path / "z", controllers=[str(normed)])
+    raw = run(tmp_path / "raw", controllers=[str(bare)], normalize=False)
+    assert parse_spec(str(bare), normalize=False).label == "bare_agent" and len(res.rows) == 4
+    _replay(res, "normed_agent", controllers.PPOPolicy.load(normed))
+    _replay(raw, "bare_agent", PPO.load(bare, device="cpu"))
+
+
+def test_rl_zoo_run_directory_and_its_statistics(tmp_path, capsys):
+    """rl-zoo writes <run>/BallCatch-v0.zip and <run>/BallCatch-v0/vecnormalize.pkl."""
+    pytest.importorskip("stable_baselines3")
+    import controllers
+
+    zoo = tmp_path / "logs" / "ppo" / "BallCatch-v0_1"
+    zoo.mkdir(parents=True)
+    _save_agent(zoo / "BallCatch-v0.zip", zoo / "BallCatch-v0" / "vecnormalize.pkl")
+    by_dir = run(tmp_path / "dir", controllers=[str(zoo)])
+    by_zip = run(tmp_path / "zip", controllers=[str(zoo / "BallCatch-v0.zip")])
+    assert {r["controller"] for r in by_dir.rows} == {"BallCatch-v0_1"}
+    assert untimed([{**r, "controller": ""} for r in by_dir.rows]) == untimed(
+        [{**r, "controller": ""} for r in by_zip.rows])
+    # the statistics are applied: the same agent through PPOPolicy with them
+    stats = (zoo / "BallCatch-v0" / "vecnormalize.pkl").read_bytes()
+    (zoo / "BallCatch-v0_vecnormalize.pkl").write_bytes(stats)
+    _replay(by_dir, "BallCatch-v0_1", controllers.PPOPolicy.load(zoo / "BallCatch-v0.zip"))
+    # without them: refused on the CLI with one line naming the file looked for
+    (zoo / "BallCatch-v0_vecnormalize.pkl").unlink()
+    (zoo / "BallCatch-v0" / "vecnormalize.pkl").unlink()
+    assert main(["--grid", TINY, "--controllers", "", "--policy", str(zoo), "--out", str(tmp_path / "c"),
+                 "--no-progress", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "BallCatch-v0/vecnormalize.pkl" in err and "--no-normalize" in err and len(err.splitlines()) == 1
+    assert main(["--grid", TINY, "--controllers", "", "--policy", str(zoo), "--out", str(tmp_path / "c"),
+                 "--no-progress", "--workers", "1", "--no-normalize", "--no-plots"]) == 0
 
 
 def test_policies_run_with_one_torch_thread(tmp_path):
@@ -303,9 +362,9 @@ def test_builtin_availability_check_imports_no_controller():
     import subprocess
     import sys
 
-    code = ("import sys; from benchmarks.policies import check_available, fingerprint\n"
+    code = ("import sys; from benchmarks.success_map import parse_spec\n"
             "for spec in ('mpc', 'lqr', 'ppo'):\n"
-            "    check_available(spec, ('linear', 'nonlinear')); fingerprint(spec)\n"
+            "    assert parse_spec(spec).resolve(('linear', 'nonlinear')).fingerprint\n"
             "print(sorted(m for m in ('controllers', 'scipy', 'torch', 'clarabel') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
@@ -341,7 +400,6 @@ def test_ppo_builtin_loads_the_agent_of_each_plant(tmp_path, monkeypatch):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    import benchmarks.episodes
     import controllers.ppo
 
     agents = tmp_path / "agents"
@@ -352,7 +410,7 @@ def test_ppo_builtin_loads_the_agent_of_each_plant(tmp_path, monkeypatch):
             policy_kwargs={"net_arch": [8]}).save(agents / f"{name}.zip")
         venv.save(agents / f"{name}_vecnormalize.pkl")
     monkeypatch.setattr(controllers.ppo, "AGENTS_DIR", agents)
-    monkeypatch.setattr(benchmarks.episodes, "_CONTROLLERS", {})
+    monkeypatch.setattr(workers_module, "CACHE", workers_module.ControllerCache())
     loaded = []
     real_load = controllers.ppo.PPOPolicy.load.__func__
 
@@ -478,9 +536,10 @@ def test_process_pool_matches_inline(tmp_path):
 
 
 def _chunk(n_cells: int, episodes: int = 1):
-    from benchmarks.episodes import Chunk
+    from benchmarks.success_map import Chunk
 
-    return Chunk("lqr", "linear", "{}", tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
+    return Chunk(parse_spec("lqr"), "linear", BallCatchConfig(),
+                 tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
                  tuple(tuple(range(i * episodes, (i + 1) * episodes)) for i in range(n_cells)),
                  tuple(f"k{i}" for i in range(n_cells)))
 
@@ -488,7 +547,7 @@ def _chunk(n_cells: int, episodes: int = 1):
 def test_take_piece_cuts_the_tail_finer_and_loses_no_cell():
     from collections import deque
 
-    from benchmarks.executors import MIN_PIECE_EPISODES, take_piece
+    from benchmarks.success_map.executors import MIN_PIECE_EPISODES, take_piece
 
     queue = deque([_chunk(64) for _ in range(6)])
     pieces = []
@@ -527,7 +586,7 @@ def test_heatmaps_drawn_by_the_pool(tmp_path):
 def test_pool_close_after_release_waits_for_the_processes():
     import os
 
-    from benchmarks.executors import LocalPool
+    from benchmarks.success_map.executors import LocalPool
 
     pool = LocalPool(2, [])
     pid = pool.submit(os.getpid).result()
@@ -539,33 +598,34 @@ def test_pool_close_after_release_waits_for_the_processes():
         os.kill(pid, 0)
 
 
-def test_warm_up_hands_its_terminal_set_to_this_process():
+def test_warm_up_hands_its_terminal_set_to_this_process(monkeypatch):
     import time
 
-    import benchmarks.episodes as episodes
-    import controllers.sets as sets_module
-    from ballcatch_env import BallCatchConfig, linear_model
-    from benchmarks.executors import LocalPool
-    from controllers import MPCController
+    from ballcatch_env import linear_model
+    from benchmarks.success_map.executors import LocalPool
 
-    episodes._SHARED_SETS.clear()
-    pool = LocalPool(2, [("mpc", "linear", "{}")])
+    sets_module = workers_module.set_cache()
+    cache = workers_module.ControllerCache()
+    monkeypatch.setattr(workers_module, "CACHE", cache)
+    mpc, config = parse_spec("mpc").resolve(), BallCatchConfig()
+    pool = LocalPool(2, [(mpc, "linear", config)])
     try:
         deadline = time.monotonic() + 120
-        while not episodes._SHARED_SETS and time.monotonic() < deadline:
+        while not cache.pending_sets and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
         pool.close()
-    assert episodes._SHARED_SETS
+    assert cache.pending_sets
     sets_module.clear_admissible_sets()
-    episodes._adopt_shared_sets()
+    model = linear_model(config)
+    shared = cache.get(mpc, "linear", config, model)._shortcut_set  # adopts the handed-over sets first
     adopted = set(sets_module.cached_admissible_sets())
-    assert adopted and not episodes._SHARED_SETS
-    model = linear_model(BallCatchConfig())
-    shared = MPCController(model)._shortcut_set
-    assert set(sets_module.cached_admissible_sets()) == adopted  # built from the shared set: nothing computed
+    assert adopted and not cache.pending_sets
     sets_module.clear_admissible_sets()
+    from controllers import MPCController
+
     fresh = MPCController(model)._shortcut_set
+    assert set(sets_module.cached_admissible_sets()) == adopted  # the same set was computed here now
     np.testing.assert_array_equal(shared.H, fresh.H)
     np.testing.assert_array_equal(shared.h, fresh.h)
 
@@ -573,7 +633,7 @@ def test_warm_up_hands_its_terminal_set_to_this_process():
 def test_heatmaps_drawn_here_when_the_pool_broke(tmp_path, monkeypatch):
     from concurrent.futures.process import BrokenProcessPool
 
-    from benchmarks.executors import LocalPool
+    from benchmarks.success_map.executors import LocalPool
 
     def broken(self, fn, *args):
         raise BrokenProcessPool("a worker died")

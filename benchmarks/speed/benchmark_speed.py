@@ -1,6 +1,6 @@
 """Wall time of the default success map, and its speed-up from 1 to 2 workers, in one run.
 
-    python -m benchmarks.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default] [--repeats 3]
+    python -m benchmarks.speed.benchmark_speed [--controllers mpc,lqr,ppo] [--grid default] [--repeats 3]
 
 Runs ``ballcatch-benchmark`` end to end as a subprocess (interpreter start, imports,
 episodes, CSV/JSON/PNG output) into fresh temporary directories, once with
@@ -20,14 +20,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.policies import check_available
+from benchmarks.success_map.specs import parse_spec
 
 
 def available(controllers: list[str]) -> list[str]:
     out = []
     for c in controllers:
         try:
-            check_available(c)
+            parse_spec(c).resolve()
             out.append(c)
         except (ImportError, TypeError, FileNotFoundError) as exc:
             print(f"note: leaving out {c}: {exc}")

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from matplotlib import colormaps
 
-from ballcatch_env import LinearModel
+from ballcatch_env import LinearModel, start_state
 from controllers import PAPER_Q, PAPER_R, LQRController, MPCController, terminal_set
 
-from .fig_common import (
+from .common import (
     DEFAULT_CASE,
     Rollout,
     case_label,
@@ -65,8 +65,7 @@ ControllerFactory = Callable[[LinearModel], Any]
 
 
 def _x0(options: dict[str, float]) -> np.ndarray:
-    return np.array([options["p_x0"], options["p_y0"], options["p_z0"], 0.0, 0.0,
-                     -options["v_bz"], 0.0, 0.0])
+    return start_state(**options)
 
 
 def _label_axes(axes: np.ndarray, rows: Sequence[str]) -> None:

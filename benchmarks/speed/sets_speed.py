@@ -1,6 +1,6 @@
 """Wall time of the terminal-set computation (Gilbert-Tan, Algorithm 1) per constraint preset.
 
-    python -m benchmarks.sets_speed [--repeats 3] [--horizon 1]
+    python -m benchmarks.speed.sets_speed [--repeats 3] [--horizon 1]
 
 Prints, for the "paper" and "physical" presets, the best wall time of
 ``terminal_set(model, K)`` over the repeats (cache cleared before each) and of one

@@ -1,6 +1,6 @@
 """Controller step times against bare solver calls, measured in the same run.
 
-    python -m benchmarks.controller_speed [--states 300] [--horizons 8,20] [--constraints physical]
+    python -m benchmarks.speed.controller_speed [--states 300] [--horizons 8,20] [--constraints physical]
 
 For each horizon N it prints median and p95 microseconds per step of: LQR; the MPC
 with Clarabel; the MPC with DAQP; and the references, a bare Clarabel solve and a

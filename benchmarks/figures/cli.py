@@ -1,4 +1,4 @@
-"""``ballcatch-figures``: regenerate the paper's Fig. 2-12 as PNGs.
+"""``ballcatch-figures`` (``python -m benchmarks.figures``): regenerate the paper's Fig. 2-12 as PNGs.
 
 Examples
 --------
@@ -24,8 +24,9 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from . import fig_sets, fig_trajectories
-from .fig_common import PRESETS
+from . import sets as fig_sets
+from . import trajectories as fig_trajectories
+from .common import PRESETS
 
 __all__ = ["FIGURES", "parse_only", "make_figures", "main"]
 
@@ -145,14 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``ballcatch-figures``: writes the figures, prints their paths, returns 0.
+    """Entry point of ``ballcatch-figures``: writes the figures, prints their paths.
 
-    Raises
-    ------
-    ValueError
-        For a bad ``--only`` value.
+    Returns 0, or 2 after a one-line error on stderr for bad input (e.g. ``--only 99``).
     """
-    run(argv)
+    try:
+        run(argv)
+    except ValueError as exc:
+        print(f"ballcatch-figures: error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -168,5 +170,3 @@ def run(argv: Sequence[str] | None = None) -> list[Path]:
     return paths
 
 
-if __name__ == "__main__":
-    sys.exit(main())

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from benchmarks.figures.common import DEFAULT_CASE, make_env, rollout
 from matplotlib.image import imread
 
-from benchmarks.fig_common import DEFAULT_CASE, make_env, rollout
 from benchmarks.figures import FIGURES, main, parse_only, run
 from controllers import MPCController
 
@@ -73,12 +73,25 @@ def test_rollout_without_catch_and_determinism():
 
 
 @pytest.mark.parametrize("bad", ["", "abc", "2,,3", "1", "13", "2,99", "2.5"])
-def test_bad_only_raises_value_error(bad, tmp_path):
+def test_bad_only_raises_value_error_and_the_cli_says_one_line(bad, tmp_path, capsys):
     with pytest.raises(ValueError):
         parse_only(bad)
     with pytest.raises(ValueError):
-        main(["--only", bad, "--out", str(tmp_path), "--no-progress"])
+        run(["--only", bad, "--out", str(tmp_path), "--no-progress"])
+    assert main(["--only", bad, "--out", str(tmp_path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("ballcatch-figures: error: ") and len(err.splitlines()) == 1
     assert not any(tmp_path.iterdir())
+
+
+def test_only_99_from_the_command_line_has_no_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.figures", "--only", "99", "--out", str(tmp_path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "no figure 99" in proc.stderr
 
 
 def test_parse_only_order_and_defaults():

@@ -1,0 +1,10 @@
+"""The paper's figures (Fig. 2-12): ``ballcatch-figures`` / ``python -m benchmarks.figures``.
+
+Modules: :mod:`.cli` (selection and entry point), :mod:`.common` (the default case, the
+rollout on the shared episode runner, plotting helpers), :mod:`.sets` (Fig. 2-4, set
+computations), :mod:`.trajectories` (Fig. 5-12, closed-loop episodes).
+"""
+
+from .cli import FIGURES, build_parser, main, make_figures, parse_only, run
+
+__all__ = ["FIGURES", "build_parser", "main", "make_figures", "parse_only", "run"]

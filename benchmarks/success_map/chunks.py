@@ -1,0 +1,121 @@
+"""A chunk of the success map (some cells, one controller, one plant) and how it runs.
+
+All episodes of a chunk go through one :class:`ballcatch_env.BallCatchVectorEnv` batch
+(:func:`benchmarks.episodes.run_episodes`), each sub-env pinned to its cell's initial
+condition and seeded with its episode's seed; the episodes equal those of single envs
+reset with the same seed and options.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ballcatch_env import BallCatchConfig, BallCatchVectorEnv
+
+from ..episodes import run_episodes
+from .specs import ControllerSpec
+
+__all__ = ["COLUMNS", "CSV_COLUMNS", "TIMING_COLUMNS", "Chunk", "run_chunk"]
+
+# Column name -> type, in CSV order. ``cell_key`` identifies the cell's configuration in
+# the resume store (it is dropped from episodes.csv).
+COLUMNS: dict[str, type] = {
+    "controller": str, "dynamics": str, "cell": int, "episode": int,
+    "p_z0": float, "p_x0": float, "v_bz": float, "p_y0": float, "seed": int,
+    "success": int, "outcome": str, "steps": int, "catch_time": float, "catch_speed": float,
+    "min_distance": float, "constraint_violations": int,
+    "compute_ms_mean": float, "compute_ms_max": float, "fallbacks": int, "cell_key": str,
+}
+CSV_COLUMNS = [c for c in COLUMNS if c != "cell_key"]
+TIMING_COLUMNS = ("compute_ms_mean", "compute_ms_max")
+Rows = list[dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """A unit of work: some cells, all their episodes, one controller, one plant.
+
+    Attributes
+    ----------
+    controller : ControllerSpec
+    dynamics : str
+        ``"linear"`` or ``"nonlinear"``.
+    config : BallCatchConfig
+        The plant's env config.
+    cells : tuple
+        ``(cell_index, p_z0, p_x0, v_bz)`` per cell.
+    seeds : tuple
+        Per cell, the tuple of its episodes' seeds.
+    keys : tuple
+        Per cell, its key in the resume store.
+    """
+
+    controller: ControllerSpec
+    dynamics: str
+    config: BallCatchConfig
+    cells: tuple[tuple[int, float, float, float], ...]
+    seeds: tuple[tuple[int, ...], ...]
+    keys: tuple[str, ...]
+
+    @property
+    def n_episodes(self) -> int:
+        return sum(len(s) for s in self.seeds)
+
+    def split(self, k: int) -> tuple[Chunk, Chunk]:
+        """The first ``k`` cells and the rest, each cell with its own seeds and key."""
+        head = dataclasses.replace(self, cells=self.cells[:k], seeds=self.seeds[:k], keys=self.keys[:k])
+        rest = dataclasses.replace(self, cells=self.cells[k:], seeds=self.seeds[k:], keys=self.keys[k:])
+        return head, rest
+
+
+def _contiguous_runs(seeds: list[int]) -> list[tuple[int, int]]:
+    """(begin, end) index ranges over which the seeds increase by one."""
+    runs, begin = [], 0
+    for i in range(1, len(seeds) + 1):
+        if i == len(seeds) or seeds[i] != seeds[i - 1] + 1:
+            runs.append((begin, i))
+            begin = i
+    return runs
+
+
+def run_chunk(chunk: Chunk) -> Rows:
+    """Run every episode of ``chunk``; one row per episode (keys of :data:`COLUMNS`),
+    in cell then episode order."""
+    episodes = [(c, k, e, s) for c, k, seeds in zip(chunk.cells, chunk.keys, chunk.seeds)
+                for e, s in enumerate(seeds)]
+    rows: Rows = []
+    seeds = [ep[3] for ep in episodes]
+    for begin, end in _contiguous_runs(seeds):
+        rows.extend(_run_batch(chunk, episodes[begin:end]))
+    return rows
+
+
+def _run_batch(chunk: Chunk, episodes: list) -> Rows:
+    from .workers import controller_for
+
+    # numpy, not the numba kernels: at <= ~64 envs x 30 steps per chunk they would save
+    # ~1.5 ms per chunk but cost ~0.4 s per process to import and load (same results).
+    env = BallCatchVectorEnv(num_envs=len(episodes), use_numba=False, **chunk.config.to_dict())
+    policy = controller_for(chunk.controller, chunk.dynamics, chunk.config, env.model)
+    cells = np.array([ep[0][1:] for ep in episodes])  # (n, 3): p_z0, p_x0, v_bz
+    res = run_episodes(env, policy, seed=episodes[0][3],
+                       options={"p_z0": cells[:, 0], "p_x0": cells[:, 1], "v_bz": cells[:, 2]})
+    env.close()
+    rows = []
+    for i, ((cell, z, x, v), key, e, seed) in enumerate(episodes):
+        rows.append({
+            "controller": chunk.controller.label, "dynamics": chunk.dynamics, "cell": int(cell),
+            "episode": int(e), "p_z0": float(z), "p_x0": float(x), "v_bz": float(v),
+            "p_y0": float(res.p_y0[i]), "seed": int(seed), "success": int(res.success[i]),
+            "outcome": str(res.outcome[i]), "steps": int(res.steps[i]),
+            "catch_time": float(res.catch_time[i]), "catch_speed": float(res.catch_speed[i]),
+            "min_distance": float(res.min_distance[i]),
+            "constraint_violations": int(res.constraint_violations[i]),
+            "compute_ms_mean": float(res.compute_ms_mean[i]), "compute_ms_max": float(res.compute_ms_max[i]),
+            "fallbacks": int(res.fallbacks[i]), "cell_key": key,
+        })
+    return rows

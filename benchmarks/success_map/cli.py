@@ -1,0 +1,167 @@
+"""``ballcatch-benchmark``: the command line of the success map.
+
+Exit status: 0 done; 1 some chunks failed or results could not be written (finished
+chunks are kept; rerun to resume); 2 bad input, nothing ran; 130 interrupted (Ctrl-C or
+SIGTERM; rerun to resume). Every error is one line on stderr, not a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import logging
+import os
+import signal
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from ballcatch_env import DYNAMICS
+
+from .executors import EXECUTORS, ChunkFailures, ExecutorUnavailable
+from .plan import Plan, parse_env_kwargs
+from .run import BenchmarkResult, Execution, run_benchmark
+from .specs import DEFAULT_CONTROLLERS, parse_spec
+from .store import OutputBusy
+from .summary import format_table
+
+__all__ = ["build_parser", "cli", "main"]
+
+PROG = "ballcatch-benchmark"
+
+
+def _csv_list(text: str) -> list[str]:
+    return [p.strip() for p in text.split(",") if p.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG,
+        description="Success-rate map of ball-catching controllers over (p_z0, p_x0, v_bz) "
+                    "(the paper's Fig. 13), resumable, parallel over processes or Ray.")
+    p.add_argument("--grid", default="default",
+                   help="preset (default, paper) or 'p_z0=START:STOP:NUM,p_x0=...,v_bz=...' "
+                        "(NUM evenly spaced values, ends included)")
+    p.add_argument("--controllers", default=None,
+                   help="comma list of mpc, lqr, ppo (also module:attr, .zip or an rl-zoo run "
+                        f"directory); '' for none (default: {','.join(DEFAULT_CONTROLLERS)}, leaving out, "
+                        "with a warning, any that is not available)")
+    p.add_argument("--policy", action="append", default=[], metavar="MODULE:ATTR|PATH.zip|RUN_DIR",
+                   help="extra controller: an object with predict, a zero-arg callable returning one, "
+                        "a callable taking the env's model, an SB3 PPO zip or an rl-zoo run directory "
+                        "(repeatable)")
+    p.add_argument("--no-normalize", action="store_true",
+                   help="run --policy agents without VecNormalize statistics on raw observations "
+                        "(default: refuse such an agent)")
+    p.add_argument("--dynamics", default="linear", help="plant(s): linear, nonlinear or linear,nonlinear")
+    p.add_argument("--episodes-per-cell", type=int, default=1, help="seeded episodes per cell (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    p.add_argument("--env-kwargs", default=None, metavar="K=V,...",
+                   help="other env config fields, e.g. 'obs_noise_std=0.01,constraints=paper'")
+    p.add_argument("--out", default="results/success_map",
+                   help="output directory (default %(default)s); a second run into it refuses while one runs")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default and maximum: all cores)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address, e.g. auto for one started with 'ray start --head' "
+                        "(default: start a local Ray for the run)")
+    p.add_argument("--chunk-cells", type=int, default=None, help="cells per task (default ~64 episodes)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG heatmaps")
+    p.add_argument("-v", "--verbose", action="store_true", help="log debug information")
+    return p
+
+
+def _available_defaults(dynamics: list[str]) -> list[str]:
+    """The default controllers that can be built; warns about the others."""
+    out = []
+    for name in DEFAULT_CONTROLLERS:
+        try:
+            parse_spec(name).resolve(tuple(d for d in dynamics if d in DYNAMICS) or ("linear",))
+            out.append(name)
+        except ImportError as exc:
+            print(f"{PROG}: warning: leaving out {name}: {exc}", file=sys.stderr)
+    return out
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the main thread (the same clean exit as Ctrl-C)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _plan(args: argparse.Namespace) -> Plan:
+    dynamics = _csv_list(args.dynamics)
+    controllers = _available_defaults(dynamics) if args.controllers is None else _csv_list(args.controllers)
+    return Plan.build(args.grid, controllers + list(args.policy), dynamics, args.episodes_per_cell,
+                      args.seed, parse_env_kwargs(args.env_kwargs), args.chunk_cells,
+                      normalize=not args.no_normalize)
+
+
+def _report(result: BenchmarkResult, out: str, plan: Plan) -> None:
+    s = result.summary
+    print(f"grid {s['grid']['name']} ({s['grid']['spec']}), {s['episodes_per_cell']} episode(s)/cell, "
+          f"seed {s['seed']}; {result.chunks_run} chunk(s) run; reused {result.episodes_reused} of "
+          f"{plan.n_episodes} episode(s), {result.cells_reused} of {plan.grid.n_cells} cell(s) complete for "
+          f"every controller and plant; {s['run']['wall_time_s']:.1f} s")
+    print(format_table(s["results"]))
+    print(f"outputs in {Path(out).resolve()}: " + ", ".join(p.name for p in result.files.values()))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``ballcatch-benchmark``; returns the exit status (module docstring)."""
+    args = build_parser().parse_args(argv)
+    if os.getcwd() not in sys.path:  # `--policy mymodule:attr` from the working directory
+        sys.path.append(os.getcwd())
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        with _sigterm_interrupts():
+            plan = _plan(args)
+            result = run_benchmark(plan, args.out, Execution(args.executor, args.workers, args.ray_address),
+                                   progress=not args.no_progress, plots=not args.no_plots)
+    except (ValueError, TypeError, ImportError, FileNotFoundError, OutputBusy, ExecutorUnavailable) as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except ChunkFailures as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"{PROG}: error: cannot write the results: {exc}; finished chunks are kept in "
+              f"{Path(args.out) / 'cells'}, rerun to resume", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; finished chunks are kept in {Path(args.out) / 'cells'}, "
+              "rerun the same command to resume", file=sys.stderr)
+        return 130
+    _report(result, args.out, plan)
+    return 0
+
+
+def cli() -> int:
+    """Console entry point of ``ballcatch-benchmark``: :func:`main`, then a quick exit.
+
+    Everything still alive is moved out of the garbage collector's reach, so the
+    interpreter's shutdown does not walk the objects torch, matplotlib and the
+    controllers left behind (about 0.5 s after a PPO run). Kept out of :func:`main`,
+    which tests and scripts call in a process that goes on.
+    """
+    status = main()
+    gc.freeze()
+    return status

@@ -1,0 +1,346 @@
+"""Where chunks run: in this process, in local worker processes, or as Ray tasks.
+
+:func:`run_chunks` executes chunks with ``executor="local"`` (a :class:`LocalPool` of
+``workers - 1`` spawned processes plus a worker thread in this process) or
+``executor="ray"`` (Ray tasks on the cluster at ``ray_address``), and stores each as
+soon as it finishes.
+
+Interruptions: the first Ctrl-C (or SIGTERM, which the CLI turns into the same
+``KeyboardInterrupt``) stops the run at once: the worker processes are terminated, not
+waited for, and the worker thread is a daemon that cannot hold up the exit. The workers
+ignore SIGINT from their start (they are spawned with it ignored) so that the main
+process alone reports it, once; they end themselves if the main process dies
+(:func:`.workers.init_worker`).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import queue
+import signal
+import sys
+import threading
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from . import workers as _workers
+from .chunks import Chunk, Rows, run_chunk
+from .store import ResultStore
+from .workers import init_worker, run_chunk_task, warm_up_task
+
+__all__ = ["EXECUTORS", "ChunkFailures", "ExecutorUnavailable", "LocalPool", "check_executor", "run_chunks",
+           "take_piece"]
+
+logger = logging.getLogger(__name__)
+
+EXECUTORS = ("local", "ray")
+Outcome = tuple[Chunk, "Rows | None", "str | None"]
+
+
+class ChunkFailures(RuntimeError):
+    """Some chunks raised; the others finished and are stored.
+
+    Attributes
+    ----------
+    failures : list of (Chunk, str)
+        Each failed chunk with its error text.
+    """
+
+    def __init__(self, failures: list[tuple[Chunk, str]]) -> None:
+        self.failures = failures
+        first = failures[0][1].strip().splitlines()
+        super().__init__(f"{len(failures)} chunk(s) failed; the finished ones are stored and a rerun "
+                         f"resumes. First error: {first[-1] if first else '?'}")
+
+
+class ExecutorUnavailable(RuntimeError):
+    """The executor cannot start (e.g. no Ray cluster at ``--ray-address``)."""
+
+
+def check_executor(executor: str, workers: int | None) -> int:
+    """Validate ``executor`` and ``workers``; returns the worker count.
+
+    The default is all cores; more workers than cores are capped at the core count with
+    a warning (they would only compete for the cores, and each costs an interpreter).
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
+    cores = os.cpu_count() or 1
+    if workers is None:
+        return cores
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if executor == "local" and workers > cores:
+        logger.warning("--workers %d is more than the %d core(s) here; using %d", workers, cores, cores)
+        return cores
+    return workers
+
+
+#: The smallest piece :func:`take_piece` cuts from a chunk, in episodes.
+MIN_PIECE_EPISODES = 8
+
+
+def take_piece(chunks: deque[Chunk], workers: int, back: bool = False) -> Chunk:
+    """Take the next unit of work from one end of ``chunks``: a chunk, or its first cells.
+
+    Guided self-scheduling: a chunk is cut down to about ``1 / (2 * workers)`` of the
+    cells still queued (never below :data:`MIN_PIECE_EPISODES` episodes) and the rest
+    is put back at the same end. Early on that is more than a chunk, so whole chunks go
+    out; towards the end the pieces shrink, and the workers finish together. Each cell
+    keeps its own seeds and key, so results and resuming do not depend on the cut.
+    """
+    chunk = chunks.pop() if back else chunks.popleft()
+    n = len(chunk.cells)
+    per_cell = max(1, chunk.n_episodes // max(n, 1))
+    smallest = -(-MIN_PIECE_EPISODES // per_cell)
+    queued = n + sum(len(c.cells) for c in chunks)
+    k = max(smallest, -(-queued // (2 * workers)))
+    if n < k + smallest:  # too small to leave a worthwhile rest
+        return chunk
+    piece, rest = chunk.split(k)
+    (chunks.append if back else chunks.appendleft)(rest)
+    return piece
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while processes are spawned: an ignored signal stays ignored in them
+    from their first instruction on (Python then installs no KeyboardInterrupt handler)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class LocalPool:
+    """The spawned half of the local executor, started early so that it warms up meanwhile.
+
+    ``workers - 1`` processes (spawn context: clean workers without forked threads,
+    with this process's ``sys.path``), each sent a warm-up task that imports the
+    benchmark and builds the controllers of ``warm`` (:func:`.workers.warm_up_task`); the
+    terminal sets they compute are handed to this process (:data:`.workers.CACHE`).
+
+    Parameters
+    ----------
+    workers : int
+        Total local workers including this process (>= 2).
+    warm : list of (ControllerSpec, dynamics, BallCatchConfig)
+        Controllers to build ahead.
+    plots : bool
+        Also import matplotlib ahead: the heatmaps are drawn in these processes
+        (:meth:`submit`) while this one writes the tables.
+    """
+
+    def __init__(self, workers: int, warm: list[tuple[Any, str, Any]], plots: bool = False) -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 2:
+            raise ValueError(f"a LocalPool needs workers >= 2, got {workers!r}")
+        self.workers = workers
+        self._stopper: threading.Thread | None = None
+        self.executor = ProcessPoolExecutor(max_workers=workers - 1,
+                                            mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=init_worker, initargs=(os.getpid(),))
+        with _sigint_ignored():
+            for _ in range(workers - 1):
+                self.executor.submit(warm_up_task, warm, plots).add_done_callback(_workers.CACHE.hand_over)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` in one of the processes (``fn`` and ``args`` must pickle)."""
+        return self.submit_chunk(fn, *args)
+
+    def submit_chunk(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """:meth:`submit` for chunks (a process spawned on demand starts with SIGINT ignored)."""
+        with _sigint_ignored():
+            return self.executor.submit(fn, *args)
+
+    def release(self) -> None:
+        """Let the processes stop in the background once their current task is done."""
+        if self._stopper is None:
+            self._stopper = threading.Thread(target=self.executor.shutdown, name="ballcatch-pool-stop",
+                                             kwargs={"wait": True, "cancel_futures": True}, daemon=True)
+            self._stopper.start()
+
+    def terminate(self) -> None:
+        """Stop now: cancel queued work and terminate the processes, whatever they are doing."""
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            if p.is_alive():
+                p.terminate()
+        for p in processes:
+            p.join(timeout=1.0)
+        self.release()
+
+    def close(self) -> None:
+        """Cancel queued work and stop the processes (after their current task); waits for them."""
+        self.release()
+        self._stopper.join()
+
+    def __enter__(self) -> LocalPool:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+class _InlineWorker:
+    """A daemon thread of this process that runs one task at a time (it never holds up an exit)."""
+
+    def __init__(self) -> None:
+        self._tasks: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="ballcatch-chunk", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while (task := self._tasks.get()) is not None:
+            future, fn, args = task
+            if future.set_running_or_notify_cancel():
+                try:
+                    future.set_result(fn(*args))
+                except BaseException as exc:  # noqa: BLE001 - handed to the waiting thread
+                    future.set_exception(exc)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        future: Future = Future()
+        self._tasks.put((future, fn, args))
+        return future
+
+    def shutdown(self) -> None:
+        self._tasks.put(None)
+
+
+def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None) -> Iterator[Outcome]:
+    """``workers - 1`` spawned processes plus a thread of this process, taking chunks in order.
+
+    This process would otherwise sit idle while it waits for results; working in a
+    thread saves one interpreter start and starts on a chunk while the spawned workers
+    are still importing. The spawned processes take chunks from the front of the list,
+    the thread from the back: chunks come grouped by controller, so each side builds
+    few controllers. Each is handed one chunk at a time, cut finer near the end
+    (:func:`take_piece`). A given ``pool`` is used (and left open unless interrupted);
+    otherwise one is started here.
+    """
+    work = deque(chunks)
+    own = pool is None and workers > 1
+    if own:
+        pool = LocalPool(workers, [])
+    if pool is not None:
+        workers = pool.workers
+    thread = _InlineWorker()
+    pending: dict[Future, tuple[Chunk, bool]] = {}  # future -> (chunk, runs in a spawned process)
+    finished = False
+    try:
+        while work or pending:
+            in_procs = sum(p for _, p in pending.values())
+            while work and pool is not None and in_procs < workers - 1:
+                chunk = take_piece(work, workers, back=False)
+                pending[pool.submit_chunk(run_chunk_task, chunk)] = (chunk, True)
+                in_procs += 1
+            if work and in_procs == len(pending):
+                chunk = take_piece(work, workers, back=True) if pool is not None else work.popleft()
+                pending[thread.submit(run_chunk, chunk)] = (chunk, False)
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                chunk, _spawned = pending.pop(fut)
+                exc = fut.exception()
+                yield (chunk, None, f"{type(exc).__name__}: {exc}") if exc is not None else (
+                    chunk, fut.result(), None)
+        finished = True
+    finally:
+        thread.shutdown()
+        if pool is not None and not finished:
+            pool.terminate()  # interrupted: do not wait for the chunks in progress
+        elif own:
+            pool.close()
+
+
+def _ray(chunks: list[Chunk], address: str | None) -> Iterator[Outcome]:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("--executor ray needs the optional 'ray' extra: "
+                          "pip install 'ballcatch[ray]'") from exc
+    started = False
+    pending: dict[Any, Chunk] = {}
+    if not ray.is_initialized():
+        local = address in (None, "", "local")
+        try:
+            ray.init(address=None if local else address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            if local:
+                raise ExecutorUnavailable(f"could not start a local Ray: {exc}") from None
+            raise ExecutorUnavailable(
+                f"no Ray cluster at --ray-address {address} ({str(exc).splitlines()[0]}); start one with "
+                "'ray start --head' (then --ray-address auto), or leave --ray-address out to run on a "
+                "local Ray started for this run") from None
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(run_chunk_task)
+        paths = [p for p in sys.path if p]
+        pending.update({task.remote(c, paths): c for c in chunks})
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                chunk = pending.pop(ref)
+                try:
+                    yield chunk, ray.get(ref), None
+                except Exception as exc:  # noqa: BLE001 - RayTaskError wraps the worker's error
+                    yield chunk, None, f"{type(exc).__name__}: {exc}"
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local", workers: int = 1,
+               ray_address: str | None = None, progress: bool = True,
+               on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
+               pool: LocalPool | None = None) -> int:
+    """Run chunks and store each as soon as it finishes; returns the number stored.
+
+    ``workers`` counts this process (a worker thread): ``workers - 1`` processes are
+    spawned, or ``pool``'s are used. ``on_chunk_done(chunk, rows)`` is called after each
+    chunk is stored.
+
+    Raises
+    ------
+    ChunkFailures
+        After all other chunks finished, if some chunks raised.
+    ExecutorUnavailable
+        If Ray cannot start or reach its cluster.
+    """
+    if not chunks:
+        return 0
+    if executor == "ray":
+        results = _ray(chunks, ray_address)
+    else:
+        results = _local(chunks, min(workers, len(chunks)), pool)
+    failures: list[tuple[Chunk, str]] = []
+    stored = 0
+    with tqdm(total=sum(len(c.cells) for c in chunks), unit="cell", disable=not progress,
+              desc="success map", leave=False) as bar:
+        for chunk, rows, error in results:
+            if error is not None:
+                logger.error("chunk of %d cell(s) (%s, %s) failed:\n%s", len(chunk.cells),
+                             chunk.controller.label, chunk.dynamics, error)
+                failures.append((chunk, error))
+            else:
+                store.write(chunk, rows)
+                stored += 1
+                if on_chunk_done is not None:
+                    on_chunk_done(chunk, rows)
+            bar.update(len(chunk.cells))
+    if failures:
+        raise ChunkFailures(failures)
+    return stored

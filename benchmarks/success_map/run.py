@@ -1,0 +1,218 @@
+"""Run (or resume) a success map from its :class:`.plan.Plan` and write its outputs.
+
+Outputs in ``out``: ``episodes.csv`` (one row per episode), ``summary.json``, ``summary.txt``,
+``success_map_<plant>.png``, ``success_diff_<plant>.png`` and ``cells/`` (the resume
+store, :mod:`.store`: rerunning the same plan skips finished cells; any change of
+controller code, plant, env config, grid cell or seeds gives new keys and reruns them).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from ..files import atomic_write, csv_text
+from .chunks import CSV_COLUMNS, Chunk, Rows
+from .executors import LocalPool, check_executor, run_chunks
+from .plan import Plan
+from .plots import plot_difference_maps, plot_success_maps, rate_maps
+from .store import OutputLock, ResultStore, check_out, clear_stale, mark_stale
+from .summary import format_table, json_default, summarize, versions
+
+__all__ = ["BenchmarkResult", "Execution", "run_benchmark"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Execution:
+    """How a plan runs; results never depend on it.
+
+    Attributes
+    ----------
+    executor : {"local", "ray"}
+    workers : int, optional
+        Local workers including this process (default all cores; capped at the core count).
+    ray_address : str, optional
+        Ray cluster for ``executor="ray"``; default a local Ray started for the run.
+    """
+
+    executor: str = "local"
+    workers: int | None = None
+    ray_address: str | None = None
+
+
+@dataclass
+class BenchmarkResult:
+    """What :func:`run_benchmark` produced.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Episode rows in CSV order (``CSV_COLUMNS``).
+    summary : dict
+        The content of ``summary.json``.
+    files : dict
+        Output name -> path (``episodes``, ``summary``, ``table``, ``map_<plant>``, ``diff_<plant>``).
+    chunks_run : int
+        Chunks executed in this call (the rest was reused from the store).
+    cells_reused : int
+        Grid cells whose results for every controller and plant came from the store.
+    episodes_reused : int
+        Episodes taken from the store (of ``plan.n_episodes``).
+    """
+
+    rows: Rows
+    summary: dict[str, Any]
+    files: dict[str, Path] = field(default_factory=dict)
+    chunks_run: int = 0
+    cells_reused: int = 0
+    episodes_reused: int = 0
+
+
+def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = None, *, progress: bool = True,
+                  plots: bool = True, on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
+                  ) -> BenchmarkResult:
+    """Run (or resume) ``plan`` and write its outputs to ``out``.
+
+    Parameters
+    ----------
+    plan : Plan
+    out : str or Path
+        Output directory (created; checked before any work; locked for the run).
+    execution : Execution, optional
+    progress : bool
+        Show a progress bar.
+    plots : bool
+        Write the PNG heatmaps.
+    on_chunk_done : callable, optional
+        Called with (chunk, rows) after each chunk is stored.
+
+    Raises
+    ------
+    ValueError
+        If ``out`` is not a writable directory (before anything runs).
+    benchmarks.success_map.store.OutputBusy
+        If another run holds ``out``.
+    benchmarks.success_map.executors.ChunkFailures
+        If chunks raised; the finished ones are stored and a rerun resumes.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(plan, Plan):
+        raise TypeError(f"plan must be a Plan (Plan.build(...)), got {type(plan).__name__}")
+    execution = execution or Execution()
+    workers = check_executor(execution.executor, execution.workers)
+    out = check_out(out)
+    with OutputLock(out):
+        store = ResultStore(out)
+        store.remove_temporaries()
+        mark_stale(out)
+        # Start the worker processes now: they import and build the first controller (they
+        # take chunks from the front of the list) while this process plans.
+        pool = None
+        if execution.executor == "local" and workers > 1 and plan.n_chunks_max > 1:
+            first = (plan.controllers[0], plan.dynamics[0], plan.configs[0])
+            pool = LocalPool(workers, [first], plots=plots)
+        try:
+            return _run(plan, out, store, execution, workers, pool, progress, plots, on_chunk_done, t_start)
+        finally:
+            if pool is not None:
+                pool.close()
+
+
+def _complete(stored: dict[str, Rows], E: int) -> set[str]:
+    return {k for k, rows in stored.items() if {r["episode"] for r in rows} >= set(range(E))}
+
+
+def _run(plan: Plan, out: Path, store: ResultStore, execution: Execution, workers: int,
+         pool: LocalPool | None, progress: bool, plots: bool, on_chunk_done: Callable | None,
+         t_start: float) -> BenchmarkResult:
+    """The body of :func:`run_benchmark`, with the lock held."""
+    E = plan.episodes_per_cell
+    chunks = plan.chunks(_complete(store.load(), E))
+    recomputed = {c[0] for ch in chunks for c in ch.cells}
+    cells_reused = plan.grid.n_cells - len(recomputed)
+    episodes_reused = plan.n_episodes - sum(ch.n_episodes for ch in chunks)
+    logger.info("%d episode(s) and %d complete cell(s) reused from %s, %d chunk(s) to run",
+                episodes_reused, cells_reused, store.dir, len(chunks))
+    t_exec = time.perf_counter()
+    n_run = run_chunks(chunks, store, execution.executor, workers, execution.ray_address, progress,
+                       on_chunk_done, pool)
+    t_exec = time.perf_counter() - t_exec
+    rows = _collect_rows(plan, store.load())
+    files: dict[str, Path] = {"episodes": out / "episodes.csv", "summary": out / "summary.json",
+                              "table": out / "summary.txt"}
+    # The heatmaps are drawn in the (warm, otherwise idle) worker processes, if any,
+    # while this process writes the tables.
+    figures = _start_figures(rows, plan, out, pool) if plots else []
+    atomic_write(files["episodes"], csv_text(CSV_COLUMNS, rows))
+    results = summarize(rows, plan.grid, plan.labels, plan.dynamics)
+    atomic_write(files["table"], format_table(results) + "\n")
+    summary = {"benchmark": "ballcatch success map", **plan.to_dict(), "results": results,
+               "run": {"executor": execution.executor, "workers": workers, "chunk_cells": plan.chunk_cells,
+                       "chunks_run": n_run, "cells_reused": cells_reused, "episodes_reused": episodes_reused,
+                       "execute_s": round(t_exec, 3)},
+               "versions": versions()}
+    files.update(_finish_figures(figures))
+    if pool is not None:
+        pool.release()  # the processes wind down while the summary is written
+    summary["run"]["wall_time_s"] = round(time.perf_counter() - t_start, 3)
+    atomic_write(files["summary"], json.dumps(summary, indent=2, default=json_default) + "\n")
+    clear_stale(out)
+    logger.info("success map written to %s in %.1f s", out, time.perf_counter() - t_start)
+    return BenchmarkResult(rows, summary, files, n_run, cells_reused, episodes_reused)
+
+
+def _collect_rows(plan: Plan, stored: dict[str, Rows]) -> Rows:
+    """Every episode's row in plan order (plant, controller, cell, episode), labelled."""
+    rows: Rows = []
+    for d in plan.dynamics:
+        for spec in plan.controllers:
+            for key in plan.cell_keys(spec, d):
+                by_episode = {r["episode"]: r for r in stored[key]}
+                for e in range(plan.episodes_per_cell):
+                    row = {c: by_episode[e][c] for c in CSV_COLUMNS}
+                    row["controller"] = spec.label
+                    rows.append(row)
+    return rows
+
+
+Figure = tuple[str, Callable[[], "Path | None"], "Future | None"]
+
+
+def _start_figures(rows: Rows, plan: Plan, out: Path, pool: LocalPool | None) -> list[Figure]:
+    """The heatmaps per plant, as (name, draw here, future of the pool drawing it or None)."""
+    maps = rate_maps(rows, plan.grid)
+    jobs = []
+    for d in plan.dynamics:
+        for name, fn, path in ((f"map_{d}", plot_success_maps, out / f"success_map_{d}.png"),
+                               (f"diff_{d}", plot_difference_maps, out / f"success_diff_{d}.png")):
+            args = (maps, plan.grid, plan.labels, d, path)
+            future = None
+            if pool is not None:
+                try:
+                    future = pool.submit(fn, *args)
+                except (BrokenProcessPool, RuntimeError):  # a crashed or closed pool: draw here
+                    pass
+            jobs.append((name, partial(fn, *args), future))
+    return jobs
+
+
+def _finish_figures(jobs: list[Figure]) -> dict[str, Path]:
+    files = {}
+    for name, draw, future in jobs:
+        try:
+            path = draw() if future is None else future.result()
+        except BrokenProcessPool:
+            path = draw()
+        if path is not None:
+            files[name] = path
+    return files

@@ -1,0 +1,366 @@
+"""Controllers the success map can run: specs parsed once into objects that pickle.
+
+A controller spec is one of
+
+- a builtin name, a key of :data:`BUILTINS`: ``"mpc"`` (``controllers.MPCController(model)``),
+  ``"lqr"`` (``controllers.LQRController(model)``), ``"ppo"`` (the shipped agent of the plant:
+  ``controllers.PPOPolicy.load("default")`` on the linear plant, ``"nonlinear"`` on the other);
+- ``"module:attr"``: a plug-in; ``attr`` is an object with ``predict``, a zero-argument
+  callable returning one, or a callable taking the env's model (``env.unwrapped.model``);
+- a stable-baselines3 PPO agent: a ``.zip`` or an rl-baselines3-zoo run directory. Its
+  VecNormalize statistics are looked up as ``<stem>_vecnormalize.pkl`` beside the zip
+  (what ``ballcatch-train`` writes), then ``<dir>/<stem>/vecnormalize.pkl`` and
+  ``<dir>/BallCatch-v0/vecnormalize.pkl`` (where rl-zoo writes them); an agent without
+  them is refused unless ``normalize=False`` (``--no-normalize``) says to run it on raw
+  observations.
+
+:func:`parse_spec` checks the syntax; :meth:`ControllerSpec.resolve` checks, in the main
+process and before any work, that the controller can be built for the plants, and
+returns the spec with its code fingerprint. Workers receive the spec object and
+:meth:`ControllerSpec.build` the controller themselves. A builtin controller is one
+:class:`Builtin` entry of :data:`BUILTINS`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import logging
+import os
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BUILTINS", "DEFAULT_CONTROLLERS", "Builtin", "ControllerSpec", "parse_spec",
+           "single_thread_torch"]
+
+logger = logging.getLogger(__name__)
+
+_PLUGIN_RE = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
+#: The env id rl-zoo names its run's files after (``BallCatch-v0.zip``, ``BallCatch-v0/``).
+RL_ZOO_ENV_NAME = "BallCatch-v0"
+_NORM_SUFFIX = "_vecnormalize.pkl"
+
+
+# ------------------------------------------------------------------ builtins
+def _import_attr(module: str, attr: str, what: str) -> Any:
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ImportError(f"{what} needs {module}.{attr}, which is not available yet ({exc}); "
+                          "choose other controllers, e.g. --controllers lqr") from exc
+
+
+def _ppo_agent(dynamics: str) -> str:
+    return "default" if dynamics == "linear" else "nonlinear"
+
+
+def _build_mpc(model: Any, dynamics: str) -> Any:
+    return _import_attr("controllers", "MPCController", "the mpc controller")(model)
+
+
+def _build_lqr(model: Any, dynamics: str) -> Any:
+    return _import_attr("controllers", "LQRController", "the lqr controller")(model)
+
+
+def _build_ppo(model: Any, dynamics: str) -> Any:
+    return _import_attr("controllers", "PPOPolicy", "the ppo controller").load(_ppo_agent(dynamics))
+
+
+def _ppo_files(dynamics: str) -> list[Path]:
+    return [_agents_dir() / f"{_ppo_agent(dynamics)}.zip"]
+
+
+@dataclass(frozen=True)
+class Builtin:
+    """A builtin controller name.
+
+    Attributes
+    ----------
+    name : str
+    modules : tuple of str
+        Modules it imports; checked up front without importing them.
+    build : callable
+        ``build(model, dynamics)`` -> an object with ``predict`` (a module-level function).
+    files : callable, optional
+        ``files(dynamics)`` -> files it needs per plant (e.g. a shipped agent), checked up front.
+    default : bool
+        Part of the default controller set.
+    """
+
+    name: str
+    modules: tuple[str, ...]
+    build: Callable[[Any, str], Any]
+    files: Callable[[str], list[Path]] | None = None
+    default: bool = True
+
+
+BUILTINS: dict[str, Builtin] = {b.name: b for b in (
+    Builtin("mpc", ("controllers", "scipy", "clarabel"), _build_mpc),
+    Builtin("lqr", ("controllers", "scipy"), _build_lqr),
+    Builtin("ppo", ("controllers", "stable_baselines3", "torch"), _build_ppo, files=_ppo_files),
+)}
+DEFAULT_CONTROLLERS = tuple(name for name, b in BUILTINS.items() if b.default)
+
+
+# ------------------------------------------------------------------ locating code without importing it
+def _package_dir(name: str) -> Path:
+    """Directory of package ``name``, found without importing it (a plain path if missing)."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__file__", None):
+        return Path(module.__file__).parent
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    return Path(locations[0]) if locations else Path(name)
+
+
+def _agents_dir() -> Path:
+    """``controllers.ppo.AGENTS_DIR``, without importing ``controllers`` if it is not loaded yet."""
+    ppo = sys.modules.get("controllers.ppo")
+    return Path(ppo.AGENTS_DIR) if ppo is not None else _package_dir("controllers") / "agents"
+
+
+def _find_module(module: str, what: str) -> None:
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise ImportError(f"{what} needs the module {module!r}, which is not installed; "
+                          "choose other controllers, e.g. --controllers lqr")
+
+
+def _hash_files(h: Any, paths: list[Path]) -> None:
+    for p in sorted(paths):
+        if p.is_file():
+            h.update(str(p.name).encode())
+            h.update(p.read_bytes())
+
+
+def _code_hash(extra: list[Path]) -> str:
+    """Hash of every source file of ``ballcatch_env`` and ``controllers`` (and the shipped
+    agents), plus the ``extra`` files."""
+    h = hashlib.sha256()
+    for pkg in ("ballcatch_env", "controllers"):
+        root = _package_dir(pkg)
+        _hash_files(h, [p for p in root.rglob("*") if p.suffix in (".py", ".zip", ".pkl", ".json")
+                        and "__pycache__" not in p.parts])
+    _hash_files(h, extra)
+    return h.hexdigest()[:16]
+
+
+# ------------------------------------------------------------------ the spec objects
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A parsed controller spec (see the module docstring); frozen, pickles, compares by value.
+
+    Attributes
+    ----------
+    text : str
+        What the user wrote; the store keys use it.
+    kind : {"builtin", "plugin", "agent"}
+    label : str
+        Name in the CSV, the summary and the plots: the builtin name, the plug-in's
+        ``module:attr``, or the agent zip's stem (its run directory's name for rl-zoo).
+    agent : str, optional
+        The agent zip (kind ``"agent"``).
+    stats : str, optional
+        Its VecNormalize statistics, or None on raw observations (``normalize=False``).
+    fingerprint : str, optional
+        Hash of the code and weights behind it, set by :meth:`resolve`.
+    """
+
+    text: str
+    kind: str
+    label: str
+    agent: str | None = None
+    stats: str | None = None
+    fingerprint: str | None = None
+
+    def resolve(self, dynamics: tuple[str, ...] = ("linear",)) -> ControllerSpec:
+        """Check now, in this process, that the controller can be built for ``dynamics``;
+        returns the spec with its :attr:`fingerprint`.
+
+        Raises
+        ------
+        ImportError
+            A module a builtin needs is not installed, a shipped agent is missing, or a
+            plug-in's module or attribute cannot be imported (a SyntaxError in it included).
+        TypeError
+            A plug-in names neither an object with ``predict`` nor a callable.
+        FileNotFoundError
+            An agent file does not exist.
+        """
+        extra: list[Path] = []
+        if self.kind == "builtin":
+            builtin = BUILTINS[self.text]
+            # Checked without importing: that would import scipy and clarabel (or torch)
+            # here, in the main process, for nothing: the workers build them.
+            for module in builtin.modules:
+                _find_module(module, f"the {self.text} controller")
+            for d in dynamics:
+                for path in builtin.files(d) if builtin.files else []:
+                    if not path.is_file():
+                        raise ImportError(f"the {self.text} controller needs {path.name}, which is missing "
+                                          f"({path}); choose other controllers, e.g. --controllers mpc,lqr")
+        elif self.kind == "plugin":
+            obj = _resolve_plugin_attr(self.text)
+            if not (callable(obj) or hasattr(obj, "predict")):
+                raise TypeError(f"policy {self.text!r} is neither an object with predict nor a callable")
+            source = getattr(sys.modules.get(self.text.split(":", 1)[0]), "__file__", None)
+            if source and os.path.isfile(source):
+                extra.append(Path(source))
+        else:
+            extra = [Path(p) for p in (self.agent, self.stats) if p is not None]
+            for path in extra:
+                if not path.is_file():
+                    raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
+        return dataclasses.replace(self, fingerprint=_code_hash(extra))
+
+    def build(self, model: Any, dynamics: str) -> Any:
+        """The controller for a plant with model ``model`` (``env.unwrapped.model``).
+
+        Returns anything with ``predict(obs, state=None, episode_start=None, deterministic=True)``.
+        If torch is imported by then, its intra-op threads are set to one
+        (:func:`single_thread_torch`): batches here are tens of states, and every core
+        already runs a benchmark worker (extra threads made PPO 30x slower under load).
+        """
+        if self.kind == "builtin":
+            policy = BUILTINS[self.text].build(model, dynamics)
+        elif self.kind == "plugin":
+            policy = _plugin_from_attr(_resolve_plugin_attr(self.text), model, self.text)
+        else:
+            policy = _load_agent(Path(self.agent), None if self.stats is None else Path(self.stats), dynamics)
+        single_thread_torch()
+        return policy
+
+
+def parse_spec(spec: Any, normalize: bool = True) -> ControllerSpec:
+    """Parse one controller spec (module docstring); the agent's statistics are found here.
+
+    Raises
+    ------
+    TypeError
+        If ``spec`` is not a string (or a ControllerSpec, returned as is).
+    ValueError
+        On an unknown name, or an agent whose VecNormalize statistics cannot be found
+        (naming the files looked for) while ``normalize`` is True.
+    FileNotFoundError
+        For a ``.zip`` or directory that does not exist.
+    """
+    if isinstance(spec, ControllerSpec):
+        return spec
+    if isinstance(spec, os.PathLike):
+        spec = os.fspath(spec)
+    if not isinstance(spec, str):
+        raise TypeError(f"controller spec must be a string, got {type(spec).__name__}")
+    if spec in BUILTINS:
+        return ControllerSpec(spec, "builtin", spec)
+    if _PLUGIN_RE.match(spec):
+        return ControllerSpec(spec, "plugin", spec)
+    path = Path(spec)
+    if spec.lower().endswith(".zip") or path.is_dir():
+        agent, stats = find_agent_files(path, normalize)
+        label = path.name if path.is_dir() else path.stem
+        return ControllerSpec(spec, "agent", label, str(agent), None if stats is None else str(stats))
+    raise ValueError(f"unknown controller {spec!r}; use one of {tuple(BUILTINS)}, 'module:attr', "
+                     "a .zip path or an rl-zoo run directory")
+
+
+def find_agent_files(path: Path, normalize: bool = True) -> tuple[Path, Path | None]:
+    """(agent zip, VecNormalize statistics or None) of a zip or a run directory."""
+    if path.is_dir():
+        candidates = [path / f"{RL_ZOO_ENV_NAME}.zip", path / "best_model.zip", path / "model.zip"]
+        zips = [p for p in candidates if p.is_file()]
+        if not zips:
+            raise FileNotFoundError(f"run directory {str(path)!r} holds none of "
+                                    f"{', '.join(p.name for p in candidates)}")
+        path = zips[0]
+    elif not path.is_file():
+        raise FileNotFoundError(f"policy zip {str(path)!r} does not exist")
+    looked = [path.with_name(path.stem + _NORM_SUFFIX), path.parent / path.stem / "vecnormalize.pkl",
+              path.parent / RL_ZOO_ENV_NAME / "vecnormalize.pkl"]
+    found = next((p for p in looked if p.is_file()), None)
+    if not normalize:
+        return path, None
+    if found is None:
+        raise ValueError(f"agent {str(path)!r} has no VecNormalize statistics; looked for "
+                         f"{', '.join(str(p) for p in dict.fromkeys(looked))}; pass --no-normalize "
+                         "(normalize=False) to run it on raw observations")
+    return path, found
+
+
+def _load_agent(agent: Path, stats: Path | None, dynamics: str) -> Any:
+    ppo_policy = _import_attr("controllers", "PPOPolicy", "loading a PPO agent")
+    if stats is not None and stats == agent.with_name(agent.stem + _NORM_SUFFIX):
+        return ppo_policy.load(agent)  # ballcatch-train's layout: PPOPolicy finds it
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    model = PPO.load(agent, device="cpu")
+    if stats is None:
+        logger.warning("%s runs on raw observations (no normalization)", agent)
+        return ppo_policy(model, dynamics=dynamics)
+    with open(stats, "rb") as fh:
+        vecnorm = pickle.load(fh)
+    rms = getattr(vecnorm, "obs_rms", None)
+    if rms is None:
+        raise ValueError(f"{stats} holds no VecNormalize observation statistics")
+    mean, var = (rms.mean, rms.var) if getattr(vecnorm, "norm_obs", True) else (None, None)
+    return ppo_policy(model, mean, var, clip_obs=getattr(vecnorm, "clip_obs", 10.0),
+                      epsilon=getattr(vecnorm, "epsilon", 1e-8), dynamics=dynamics)
+
+
+def _resolve_plugin_attr(spec: str) -> Any:
+    module, attr = spec.split(":", 1)
+    try:
+        obj = importlib.import_module(module)
+    except SyntaxError as exc:
+        raise ImportError(f"the module of policy {spec!r} has a syntax error: {exc.msg} "
+                          f"({exc.filename}, line {exc.lineno})") from None
+    except ImportError as exc:
+        raise ImportError(f"cannot import the module of policy {spec!r}: {exc}") from exc
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ImportError(f"module {module!r} has no attribute {attr!r} (policy {spec!r})") from None
+    return obj
+
+
+def _plugin_from_attr(obj: Any, model: Any, spec: str) -> Any:
+    """An object with ``predict`` from what ``module:attr`` names (see module docstring)."""
+    if hasattr(obj, "predict") and not inspect.isclass(obj):
+        return obj
+    if not callable(obj):
+        raise TypeError(f"policy {spec!r} is neither an object with predict nor a callable")
+    try:
+        params = [p for p in inspect.signature(obj).parameters.values()
+                  if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)]
+    except (TypeError, ValueError):
+        params = []
+    policy = obj(model) if params else obj()
+    if not hasattr(policy, "predict"):
+        raise TypeError(f"policy {spec!r} returned {type(policy).__name__}, which has no predict method")
+    return policy
+
+
+def single_thread_torch() -> None:
+    """One torch intra-op thread for the calling thread, if torch is imported.
+
+    The setting is per thread under OpenMP, so callers repeat it in each thread
+    that runs a policy.
+    """
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)

@@ -1,0 +1,7 @@
+"""``python -m benchmarks.training``: the same as ``ballcatch-train``."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,62 @@
+"""``ballcatch-train`` (``python -m benchmarks.training``): train a PPO agent on ``BallCatch-v0``.
+
+::
+
+    ballcatch-train --dynamics linear --timesteps 2000000 --seed 0
+    python -m benchmarks.training --dynamics nonlinear --set learning_rate=1e-4 --out runs/x
+
+Hyperparameters: :mod:`.hyperparams` (``ppo.yml`` beside this file, or ``--hyperparams``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shlex
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ballcatch_env import DYNAMICS
+
+from .train import train
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ballcatch-train",
+                                description="Train a stable-baselines3 PPO agent on BallCatch-v0.")
+    p.add_argument("--dynamics", choices=DYNAMICS, default="linear", help="plant (default: linear)")
+    p.add_argument("--timesteps", type=int, default=1_000_000, help="environment steps (default: 1e6)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (default: runs/ppo_<dynamics>_seed<S>)")
+    p.add_argument("--hyperparams", type=Path, default=None,
+                   help="hyperparameter YAML (default: the committed benchmarks/training/ppo.yml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a hyperparameter (repeatable; value parsed as YAML)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point ``ballcatch-train``; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cmd_args = sys.argv[1:] if argv is None else list(argv)
+    command = "ballcatch-train " + shlex.join(cmd_args)
+    try:
+        out = train(args.dynamics, args.timesteps, args.seed, args.out, args.overrides,
+                    args.hyperparams, progress_bar=not args.no_progress, command=command)
+    except (ValueError, TypeError) as exc:
+        parser.error(str(exc))
+    with open(out / "run.json", encoding="utf-8") as fh:
+        run = json.load(fh)
+    print(f"run directory: {out}")
+    print(f"steps: {run['timesteps']}, wall time: {run['wall_time_s']} s")
+    print(f"final eval success rate: {run['final_eval']['success_rate']:.3f} "
+          f"(best {run['best_eval']['success_rate']:.3f} at step {run['best_eval']['timesteps']})")
+    return 0

@@ -1,0 +1,211 @@
+"""Train a stable-baselines3 PPO agent on ``BallCatch-v0`` and write a run directory.
+
+The run directory (``runs/ppo_<dynamics>_seed<S>`` by default) holds
+
+- ``model.zip`` + ``model_vecnormalize.pkl``: the final agent and its normalization,
+- ``best_model.zip`` + ``best_model_vecnormalize.pkl``: the agent at the evaluation
+  with the highest success rate (ties: higher return),
+- ``config.yaml``: the resolved configuration (hyperparameters, env config, command),
+- ``run.json``: seed, step count, wall time, package versions, final and best evaluation,
+- ``evaluations.csv`` and ``learning_curve.png``: success rate and return against steps,
+- ``progress.csv``: stable-baselines3's training log.
+
+Evaluations run the deterministic policy on a fixed seeded set of episodes,
+``env.reset(seed=eval_seed + i)`` for ``i < eval_episodes``, and count
+``info["is_success"]`` (:func:`.evaluation.evaluate_success`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import ballcatch_env
+from ballcatch_env import ENV_ID, BallCatchConfig
+
+from ..files import atomic_write, csv_text
+from .hyperparams import (
+    DEFAULT_HYPERPARAMS,
+    check_dynamics,
+    check_int,
+    default_out,
+    env_kwargs,
+    learning_rate_schedule,
+    normalize_kwargs,
+    policy_kwargs,
+    resolve_hyperparams,
+)
+
+__all__ = ["package_versions", "plot_learning_curve", "train"]
+
+logger = logging.getLogger(__name__)
+
+_PPO_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "clip_range",
+             "max_grad_norm", "target_kl")
+
+
+def plot_learning_curve(history: Sequence[dict[str, float]], path: str | Path, title: str = "") -> Path:
+    """Save success rate and mean return against environment steps as a PNG (matplotlib Agg)."""
+    from matplotlib.figure import Figure
+
+    steps = [h["timesteps"] for h in history]
+    fig = Figure(figsize=(7, 5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.plot(steps, [h["success_rate"] for h in history], marker=".")
+    ax1.set_ylabel("success rate")
+    ax1.set_ylim(-0.02, 1.02)
+    ax1.grid(True, alpha=0.3)
+    ax2.plot(steps, [h["mean_return"] for h in history], marker=".", color="tab:orange")
+    ax2.set_ylabel("mean return")
+    ax2.set_xlabel("environment steps")
+    ax2.grid(True, alpha=0.3)
+    if title:
+        ax1.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return Path(path)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages a run depends on."""
+    import gymnasium
+    import matplotlib
+    import stable_baselines3
+    import torch
+
+    return {"python": platform.python_version(), "ballcatch_env": ballcatch_env.__version__,
+            "numpy": np.__version__, "gymnasium": gymnasium.__version__,
+            "stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__,
+            "matplotlib": matplotlib.__version__, "pyyaml": yaml.__version__,
+            "platform": platform.platform()}
+
+
+def _jsonable(hp: dict[str, Any]) -> dict[str, Any]:
+    return json.loads(json.dumps(hp, default=str))
+
+
+def _make_model(hp: dict[str, Any], dynamics: str, seed: int) -> Any:
+    """The PPO model on its (normalized) vector of training envs."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    vec_cls = SubprocVecEnv if hp.get("vec_env", "dummy") == "subproc" else DummyVecEnv
+    venv = make_vec_env(ENV_ID, n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
+                        env_kwargs={"dynamics": dynamics, **env_kwargs(hp, dynamics)})
+    norm = normalize_kwargs(hp.get("normalize", True))
+    if norm is not None:
+        venv = VecNormalize(venv, gamma=hp.get("gamma", 0.99), **norm)
+    return PPO(hp.get("policy", "MlpPolicy"), venv, learning_rate=learning_rate_schedule(hp["learning_rate"]),
+               policy_kwargs=policy_kwargs(hp.get("policy_kwargs") or {}), seed=seed, verbose=0,
+               device="cpu", **{k: hp[k] for k in _PPO_KEYS if k in hp})
+
+
+def _write_run(out: Path, hp: dict[str, Any], evals: Any, model: Any, wall: float,
+               record: dict[str, Any]) -> None:
+    """evaluations.csv, learning_curve.png, config.yaml and run.json."""
+    history = evals.history
+    atomic_write(out / "evaluations.csv", csv_text(list(history[0]), history))
+    dynamics, seed = record["dynamics"], record["seed"]
+    plot_learning_curve(history, out / "learning_curve.png", f"PPO on {ENV_ID} ({dynamics}), seed {seed}")
+    env_config = BallCatchConfig(dynamics=dynamics, **env_kwargs(hp, dynamics)).to_dict()
+    config = {"env_id": ENV_ID, "dynamics": dynamics, "timesteps": record["timesteps"], "seed": seed,
+              "hyperparams_file": record["hyperparams_file"], "hyperparams": _jsonable(hp),
+              "env_config": _jsonable(env_config), "command": record["command"]}
+    with open(out / "config.yaml", "w", encoding="utf-8") as fh:
+        yaml.safe_dump(config, fh, sort_keys=False)
+    run = {"seed": seed, "dynamics": dynamics, "timesteps_requested": record["timesteps"],
+           "timesteps": int(model.num_timesteps), "wall_time_s": round(wall, 1),
+           "versions": package_versions(), "final_eval": history[-1], "best_eval": evals.best,
+           "eval_set": {"episodes": evals.episodes, "seed": evals.seed,
+                        "definition": "env.reset(seed=eval_seed + i), deterministic policy"},
+           "command": record["command"]}
+    with open(out / "run.json", "w", encoding="utf-8") as fh:
+        json.dump(run, fh, indent=2)
+
+
+def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
+          out: str | Path | None = None, overrides: dict[str, Any] | Iterable[str] | None = None,
+          hyperparams: str | Path | None = None, progress_bar: bool = True,
+          command: str | None = None) -> Path:
+    """Train PPO on ``gym.make("BallCatch-v0", dynamics=dynamics)`` and write a run directory.
+
+    Parameters
+    ----------
+    dynamics : {"linear", "nonlinear"}
+        Plant of the env (other env fields from the ``env_kwargs`` hyperparameter).
+    timesteps : int
+        Environment steps to train for (stable-baselines3 rounds up to whole rollouts).
+    seed : int
+        Seeds torch, numpy, the envs (env i gets ``seed + i``) and PPO; the same seed
+        and hyperparameters give the same weights.
+    out : str or Path, optional
+        Run directory; ``runs/ppo_<dynamics>_seed<seed>`` by default. Created if needed;
+        files in it are overwritten.
+    overrides : dict or list of str, optional
+        Hyperparameter overrides, as a (nested) dict or as ``"key=value"`` strings.
+    hyperparams : str or Path, optional
+        YAML file of hyperparameters; the committed ``benchmarks/training/ppo.yml`` by default.
+    progress_bar : bool
+        Show a tqdm progress bar (on stderr).
+    command : str, optional
+        The command line to record in the run's config (the CLI passes its own).
+
+    Returns
+    -------
+    Path
+        The run directory.
+
+    Notes
+    -----
+    Sets ``torch.set_num_threads(torch_threads)`` (1 by default) for the process.
+    """
+    import torch
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import set_random_seed
+
+    from .callbacks import make_callbacks
+
+    check_dynamics(dynamics)
+    timesteps = check_int("timesteps", timesteps, 1)
+    seed = check_int("seed", seed, 0)
+    if not isinstance(progress_bar, bool):
+        raise TypeError(f"progress_bar must be a bool, got {type(progress_bar).__name__}")
+    hp = resolve_hyperparams(dynamics, hyperparams, overrides)
+    out = default_out(dynamics, seed) if out is None else Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out {str(out)!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+
+    torch.set_num_threads(hp.get("torch_threads", 1))
+    set_random_seed(seed)
+    model = _make_model(hp, dynamics, seed)
+    model.set_logger(configure(str(out), ["csv"]))
+    callbacks = make_callbacks(timesteps, hp, dynamics, out, progress_bar)
+    logger.info("training PPO on %s (%s) for %d steps, seed %d -> %s", ENV_ID, dynamics, timesteps, seed, out)
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=False)
+    finally:
+        model.logger.close()  # the CSV writer holds progress.csv open
+    wall = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    venv = model.get_env()
+    if model.get_vec_normalize_env() is not None:
+        model.get_vec_normalize_env().save(str(out / "model_vecnormalize.pkl"))
+    venv.close()
+    evals = callbacks[0]
+    _write_run(out, hp, evals, model, wall, {
+        "dynamics": dynamics, "seed": seed, "timesteps": timesteps, "command": command,
+        "hyperparams_file": str(hyperparams or DEFAULT_HYPERPARAMS.name)})
+    logger.info("done in %.0f s: final success %.3f, best %.3f at step %d", wall,
+                evals.history[-1]["success_rate"], evals.best["success_rate"], evals.best["timesteps"])
+    return out
