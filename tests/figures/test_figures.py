@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from benchmarks.figures.common import DEFAULT_CASE, make_env, rollout
-from matplotlib.image import imread
 
 from benchmarks.figures import FIGURES, main, parse_only, run
+from benchmarks.figures.common import DEFAULT_CASE, make_env, rollout
 from controllers import MPCController
-
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 class _ZeroInput:
@@ -23,7 +20,7 @@ class _ZeroInput:
         return self.model.to_normalized(np.zeros(3)).astype(np.float32), state
 
 
-def test_cli_writes_selected_pngs(tmp_path, capsys):
+def test_cli_writes_selected_pngs(tmp_path, capsys, assert_png):
     paths = run(["--only", "2,4,7", "--out", str(tmp_path), "--no-progress"])
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["fig2_terminal_set_px_pz.png", "fig4_lyapunov_decrease.png",
@@ -32,12 +29,7 @@ def test_cli_writes_selected_pngs(tmp_path, capsys):
     printed = capsys.readouterr().out.split()
     assert sorted(printed) == sorted(str(p) for p in paths)
     for path in paths:
-        assert path.read_bytes()[:8] == PNG_MAGIC
-        img = imread(path)
-        assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200
-        # Not a blank canvas: the plot has real content in several colours.
-        assert img[..., :3].std() > 0.05
-        assert len(np.unique(img[..., :3].reshape(-1, 3), axis=0)) > 50
+        assert_png(path)
 
 
 def test_rollout_marks_catch_in_default_case_for_mpc():
@@ -84,12 +76,11 @@ def test_bad_only_raises_value_error_and_the_cli_says_one_line(bad, tmp_path, ca
     assert not any(tmp_path.iterdir())
 
 
-def test_only_99_from_the_command_line_has_no_traceback(tmp_path):
+def test_only_99_from_the_command_line_has_no_traceback(tmp_path, python, subprocess_env):
     import subprocess
-    import sys
 
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.figures", "--only", "99", "--out", str(tmp_path)],
-                          capture_output=True, text=True)
+    proc = subprocess.run([python, "-m", "benchmarks.figures", "--only", "99", "--out", str(tmp_path)],
+                          capture_output=True, text=True, env=subprocess_env)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "no figure 99" in proc.stderr
 

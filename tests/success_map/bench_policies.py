@@ -1,4 +1,4 @@
-"""Plug-in policies for tests/test_benchmark.py (loaded as ``bench_policies:<attr>``)."""
+"""Plug-in policies for the success-map tests (loaded as ``bench_policies:<attr>``)."""
 
 from __future__ import annotations
 
@@ -91,3 +91,44 @@ not_a_policy = 42
 def returns_none(model):
     """A factory whose product has no predict."""
     return None
+
+
+PID_DIR_ENV = "BENCH_PID_DIR"
+OS_EXIT_ENV = "BENCH_OS_EXIT"
+
+
+class _Hanging:
+    """A policy whose predict never returns (sleeps an hour)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        import time
+
+        time.sleep(3600)
+
+
+def hanging(model):
+    """Builds a hanging policy; leaves a file named after this process's pid in $BENCH_PID_DIR.
+
+    With $BENCH_OS_EXIT set, building it in the main process (not a spawned worker)
+    calls ``os._exit(7)`` once a worker has built it too, as a misbehaving plug-in might.
+    """
+    import multiprocessing
+    import pathlib
+    import threading
+
+    main = multiprocessing.parent_process() is None
+    pid_dir = os.environ.get(PID_DIR_ENV)
+    if pid_dir:
+        pathlib.Path(pid_dir, f"{'main' if main else 'worker'}-{os.getpid()}").write_text("")
+    if main and os.environ.get(OS_EXIT_ENV) and pid_dir:
+        def exit_later() -> None:
+            import time
+
+            deadline = time.monotonic() + 120
+            while not list(pathlib.Path(pid_dir).glob("worker-*")) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(float(os.environ[OS_EXIT_ENV]))
+            os._exit(7)
+
+        threading.Thread(target=exit_later, daemon=True).start()
+    return _Hanging()

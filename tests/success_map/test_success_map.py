@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
@@ -10,60 +9,23 @@ from pathlib import Path
 import bench_policies
 import numpy as np
 import pytest
+from map_helpers import REQUIRED, SMALL, TINY, check_available, read_csv, run, untimed  # noqa: E402
 
 from ballcatch_env import BallCatchConfig, BallCatchEnv
 from benchmarks.success_map import (
     COLUMNS,
     CSV_COLUMNS,
     PRESETS,
-    TIMING_COLUMNS,
     ChunkFailures,
-    Execution,
-    Plan,
     ResultStore,
     main,
     parse_env_kwargs,
     parse_grid,
     parse_spec,
-    run_benchmark,
     seed_of,
 )
 from benchmarks.success_map import workers as workers_module
 from controllers import LQRController
-
-TINY = "p_z0=-1:0:2,p_x0=0:1:2,v_bz=3:3:1"  # 2 x 2 x 1 cells
-SMALL = "p_z0=-1:1:3,p_x0=-0.5:0.5:3,v_bz=2:6:2"  # 18 cells, catches and misses
-REQUIRED = ["controller", "dynamics", "p_z0", "p_x0", "v_bz", "seed", "success", "catch_time",
-            "catch_speed", "min_distance", "constraint_violations", "compute_ms_mean", "compute_ms_max",
-            "fallbacks"]
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
-def untimed(rows: list[dict]) -> list[dict]:
-    """Rows without the timing columns, NaN as a string (so that equal rows compare equal)."""
-    nan = lambda v: "nan" if isinstance(v, float) and math.isnan(v) else v  # noqa: E731
-    return [{k: nan(v) for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
-
-
-PLAN_KEYS = ("grid", "controllers", "dynamics", "episodes_per_cell", "seed", "env_kwargs", "chunk_cells",
-             "normalize")
-
-
-def check_available(spec: str, dynamics: tuple[str, ...] = ("linear",)) -> None:
-    parse_spec(spec).resolve(dynamics)
-
-
-def run(out: Path, **kw):
-    """A map on the TINY grid with lqr in this process, unless ``kw`` says otherwise."""
-    kw.setdefault("grid", TINY)
-    kw.setdefault("controllers", ["lqr"])
-    plan = Plan.build(**{k: kw.pop(k) for k in PLAN_KEYS if k in kw})
-    execution = Execution(kw.pop("executor", "local"), kw.pop("workers", 1), kw.pop("ray_address", None))
-    return run_benchmark(plan, out, execution, progress=False, **kw)
 
 
 # ------------------------------------------------------------------ grid parsing
@@ -576,10 +538,10 @@ def test_pieces_of_cut_chunks_match_inline_and_resume(tmp_path):
     assert run(tmp_path / "two", workers=2, **kw).chunks_run == 0
 
 
-def test_heatmaps_drawn_by_the_pool(tmp_path):
+def test_heatmaps_drawn_by_the_pool(tmp_path, assert_png):
     res = run(tmp_path / "p", workers=2, controllers=["lqr", "bench_policies:make_lqr"], chunk_cells=1)
     for name in ("map_linear", "diff_linear"):
-        assert res.files[name].is_file() and res.files[name].stat().st_size > 10_000
+        assert_png(res.files[name], min_colours=10)
     assert json.loads((tmp_path / "p" / "summary.json").read_text())["run"]["workers"] == 2
 
 
@@ -705,7 +667,9 @@ def test_cli_runs_and_reports(tmp_path, capsys):
     assert main(["--grid", TINY, "--controllers", "lqr", "--out", str(out), "--workers", "1",
                  "--no-progress", "--dynamics", "linear,nonlinear", "--episodes-per-cell", "2",
                  "--policy", "bench_policies:make_lqr", "--env-kwargs", "p_y0_range=(-0.1,0.1)"]) == 0
-    assert "0 chunk(s) run" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    # 2 controllers x 2 plants x 4 cells x 2 episodes, all 4 grid cells complete
+    assert "0 chunk(s) run; reused 32 of 32 episode(s), 4 of 4 cell(s) complete" in out_text
 
 
 def test_cli_default_controllers_leave_out_unavailable_ones(tmp_path, capsys):
