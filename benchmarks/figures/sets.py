@@ -89,6 +89,12 @@ def _default_state() -> np.ndarray:
     return start_state(**DEFAULT_CASE)
 
 
+def _two_panels(sets: Mapping[str, tuple[LQRController, TerminalSet]] | None) -> tuple:
+    """The sets (computed if None), a figure with a panel per preset, and the default state."""
+    fig, axes = new_figure(1, 2, 11, 4.8)
+    return (terminal_sets() if sets is None else sets), fig, axes, _default_state()
+
+
 def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalSet]] | None = None) -> Path:
     """Fig. 2: X_f (blue) and X_1 (cyan) projected onto (px, pz).
 
@@ -96,19 +102,10 @@ def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalS
     velocity (dashed) and the default case itself. Right: the ``"physical"`` preset,
     where X_f degenerates to the segment pz = 0 (and vz = 0).
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    sets : mapping, optional
-        Output of :func:`terminal_sets` (computed when omitted).
-
-    Returns
-    -------
-    Path of ``fig2_terminal_set_px_pz.png``.
+    ``sets``: the output of :func:`terminal_sets` (computed when omitted). Returns the
+    path of ``fig2_terminal_set_px_pz.png``.
     """
-    sets = terminal_sets() if sets is None else sets
-    fig, axes = new_figure(1, 2, 11, 4.8)
-    x0 = _default_state()
+    sets, fig, axes, x0 = _two_panels(sets)
     for ax, preset in zip(axes[0], ("paper", "physical")):
         lqr, xf = sets[preset]
         x1 = feasible_set_lifted(lqr.model, xf, N=1)
@@ -142,19 +139,9 @@ def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalS
 def fig_3(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalSet]] | None = None) -> Path:
     """Fig. 3: X_f (blue) projected onto (pz, vz); the physical preset's X_f is a point.
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    sets : mapping, optional
-        Output of :func:`terminal_sets` (computed when omitted).
-
-    Returns
-    -------
-    Path of ``fig3_terminal_set_pz_vz.png``.
+    Arguments as :func:`fig_2`. Returns the path of ``fig3_terminal_set_pz_vz.png``.
     """
-    sets = terminal_sets() if sets is None else sets
-    fig, axes = new_figure(1, 2, 11, 4.8)
-    x0 = _default_state()
+    sets, fig, axes, x0 = _two_panels(sets)
     for ax, preset in zip(axes[0], ("paper", "physical")):
         _, xf = sets[preset]
         v_xf = xf.project((2, 5))

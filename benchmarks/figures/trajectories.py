@@ -172,15 +172,8 @@ def fig_6(out_dir: str | Path, constraints: str | Sequence[str] | None = None) -
 def fig_7(out_dir: str | Path, constraints: str | Sequence[str] | None = None) -> Path:
     """Fig. 7: MPC vs LQR from the default case (outside X_f) and from :data:`CONTRAST_CASE`.
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    constraints : str or sequence of str, optional
-        Presets to show, two columns each (both by default).
-
-    Returns
-    -------
-    Path of ``fig7_mpc_vs_lqr_outside_xf.png``.
+    Arguments as :func:`fig_6`, two columns per preset. Returns the path of
+    ``fig7_mpc_vs_lqr_outside_xf.png``.
     """
     columns = []
     for p in presets_arg(constraints):
@@ -304,43 +297,31 @@ def _r_sweep(preset: str, scales: tuple[float, ...]) -> list[tuple[str, Rollout]
     return _sweep_rollouts(preset, variants)
 
 
+def _r_sweep_figure(out_dir: str | Path, constraints: str | Sequence[str] | None, scales: Sequence[float],
+                    name: str, title: str, thrust: bool) -> Path:
+    runs = {p: _r_sweep(p, tuple(float(r) for r in scales)) for p in presets_arg(constraints)}
+    return _plot_sweep(out_dir, name, title, runs, thrust=thrust)
+
+
 def fig_10(out_dir: str | Path, constraints: str | Sequence[str] | None = None,
            scales: Sequence[float] = R_SCALES) -> Path:
     """Fig. 10: state trajectories for input weights R = r I (paper: r = 0.1).
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    constraints : str or sequence of str, optional
-    scales : sequence of float
-
-    Returns
-    -------
-    Path of ``fig10_r_sweep.png``.
+    ``constraints``: presets to show (both by default); ``scales``: the values of r.
+    Returns the path of ``fig10_r_sweep.png``.
     """
-    runs = {p: _r_sweep(p, tuple(float(r) for r in scales)) for p in presets_arg(constraints)}
-    return _plot_sweep(out_dir, "fig10_r_sweep.png",
-                       "Fig. 10: MPC under different input weights R (paper: 0.1 I; catch = dot)", runs)
+    return _r_sweep_figure(out_dir, constraints, scales, "fig10_r_sweep.png",
+                           "Fig. 10: MPC under different input weights R (paper: 0.1 I; catch = dot)", False)
 
 
 def fig_11(out_dir: str | Path, constraints: str | Sequence[str] | None = None,
            scales: Sequence[float] = R_SCALES) -> Path:
     """Fig. 11: the thrust input f under the R sweep of Fig. 10 (same episodes).
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    constraints : str or sequence of str, optional
-    scales : sequence of float
-
-    Returns
-    -------
-    Path of ``fig11_r_sweep_thrust.png``.
+    Arguments as :func:`fig_10`. Returns the path of ``fig11_r_sweep_thrust.png``.
     """
-    runs = {p: _r_sweep(p, tuple(float(r) for r in scales)) for p in presets_arg(constraints)}
-    return _plot_sweep(out_dir, "fig11_r_sweep_thrust.png",
-                       "Fig. 11: thrust input under different input weights R (catch = dot)", runs,
-                       thrust=True)
+    return _r_sweep_figure(out_dir, constraints, scales, "fig11_r_sweep_thrust.png",
+                           "Fig. 11: thrust input under different input weights R (catch = dot)", True)
 
 
 def fig_12(out_dir: str | Path, constraints: str | Sequence[str] | None = None) -> Path:

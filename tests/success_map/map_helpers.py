@@ -41,3 +41,15 @@ def run(out: Path, **kw):
     plan = Plan.build(**{k: kw.pop(k) for k in PLAN_KEYS if k in kw})
     execution = Execution(kw.pop("executor", "local"), kw.pop("workers", 1), kw.pop("ray_address", None))
     return run_benchmark(plan, out, execution, progress=False, **kw)
+
+
+def interrupt_after(n: int):
+    """An ``on_chunk_done`` that raises KeyboardInterrupt once ``n`` chunks are stored."""
+    done = []
+
+    def interrupt(chunk, rows) -> None:
+        done.append(chunk)
+        if len(done) == n:
+            raise KeyboardInterrupt
+
+    return interrupt

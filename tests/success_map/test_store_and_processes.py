@@ -16,7 +16,7 @@ from pathlib import Path
 
 import bench_policies
 import pytest
-from map_helpers import SMALL, TINY, read_csv, run, untimed
+from map_helpers import SMALL, TINY, interrupt_after, read_csv, run, untimed
 
 import benchmarks.files
 from benchmarks.files import atomic_write
@@ -169,11 +169,8 @@ def test_an_unfinished_run_marks_the_old_outputs_stale(tmp_path):
     assert not (out / STALE_MARKER).exists()
     old = read_csv(out / "episodes.csv")
 
-    def interrupt(chunk, rows):
-        raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
-        run(out, grid=SMALL, seed=1, chunk_cells=4, on_chunk_done=interrupt)
+        run(out, grid=SMALL, seed=1, chunk_cells=4, on_chunk_done=interrupt_after(1))
     assert (out / STALE_MARKER).is_file() and "rerun" in (out / STALE_MARKER).read_text().lower()
     assert read_csv(out / "episodes.csv") == old  # the older run's, and marked as such
     run(out, grid=SMALL, seed=1, chunk_cells=4)

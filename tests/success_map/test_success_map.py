@@ -9,7 +9,7 @@ from pathlib import Path
 import bench_policies
 import numpy as np
 import pytest
-from map_helpers import REQUIRED, SMALL, TINY, check_available, read_csv, run, untimed  # noqa: E402
+from map_helpers import REQUIRED, SMALL, TINY, check_available, interrupt_after, read_csv, run, untimed
 
 from ballcatch_env import BallCatchConfig, BallCatchEnv
 from benchmarks.success_map import (
@@ -430,15 +430,8 @@ def test_resume_after_crash_skips_finished_chunks(tmp_path, monkeypatch):
 
 def test_interrupt_keeps_finished_chunks(tmp_path):
     out = tmp_path / "int"
-    done = []
-
-    def interrupt(chunk, rows):
-        done.append(chunk)
-        if len(done) == 3:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
-        run(out, grid=SMALL, chunk_cells=4, on_chunk_done=interrupt)
+        run(out, grid=SMALL, chunk_cells=4, on_chunk_done=interrupt_after(3))
     assert len(list((out / "cells").glob("*.csv"))) == 3
     assert not list((out / "cells").glob(".*tmp"))  # no partial files
     resumed = run(out, grid=SMALL, chunk_cells=4)
@@ -621,15 +614,8 @@ def test_cli_entry_point_relays_the_status_and_freezes_the_heap(monkeypatch, cap
 
 def test_interrupt_with_worker_processes_keeps_finished_chunks(tmp_path):
     out = tmp_path / "int2"
-    done = []
-
-    def interrupt(chunk, rows):
-        done.append(chunk)
-        if len(done) == 2:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
-        run(out, grid=SMALL, chunk_cells=2, workers=2, on_chunk_done=interrupt)
+        run(out, grid=SMALL, chunk_cells=2, workers=2, on_chunk_done=interrupt_after(2))
     assert len(list((out / "cells").glob("*.csv"))) == 2
     assert run(out, grid=SMALL, chunk_cells=2, workers=2).chunks_run == 9 - 2
 
