@@ -2,6 +2,7 @@
 
 ::
 
+    ballcatch-train --dynamics linear --seed 0          # n_timesteps from ppo.yml (6e6; nonlinear 2.5e6)
     ballcatch-train --dynamics linear --timesteps 2000000 --seed 0
     python -m benchmarks.training --dynamics nonlinear --set learning_rate=1e-4 --out runs/x
 
@@ -29,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ballcatch-train",
                                 description="Train a stable-baselines3 PPO agent on BallCatch-v0.")
     p.add_argument("--dynamics", choices=DYNAMICS, default="linear", help="plant (default: linear)")
-    p.add_argument("--timesteps", type=int, default=1_000_000, help="environment steps (default: 1e6)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="environment steps (default: the hyperparameters' n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", type=Path, default=None,
                    help="run directory (default: runs/ppo_<dynamics>_seed<S>)")

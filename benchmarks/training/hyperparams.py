@@ -1,8 +1,11 @@
 """PPO hyperparameters: the committed ``ppo.yml``, its sections, ``--set`` overrides, validation.
 
-``default:`` applies to every plant; the section named after the plant (``linear:``,
-``nonlinear:``) updates it, then the ``--set key=value`` overrides (values parsed with
-``yaml.safe_load``; dotted keys reach into mappings).
+``ppo.yml`` is an rl-baselines3-zoo hyperparameter file that rl-zoo loads unchanged
+(:mod:`.zoo`): the mapping under ``BallCatch-v0``, then ``ballcatch-train:`` (evaluation
+and process settings rl-zoo ignores), then that section's ``linear:`` or ``nonlinear:``
+for the plant. A file in the older format (``default:``, updated by ``linear:`` or
+``nonlinear:``) is read too. Then come the ``--set key=value`` overrides (values parsed
+with ``yaml.safe_load``; dotted keys reach into mappings).
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ballcatch_env import DYNAMICS, BallCatchConfig
+from ballcatch_env import DYNAMICS, ENV_ID, BallCatchConfig
+
+from .zoo import zoo_sections
 
 __all__ = ["DEFAULT_HYPERPARAMS", "HYPERPARAM_KEYS", "default_out", "env_kwargs", "load_hyperparams",
            "parse_overrides", "resolve_hyperparams"]
@@ -29,9 +34,9 @@ HYPERPARAM_KEYS = frozenset({
     "n_envs", "vec_env", "policy", "policy_kwargs", "learning_rate", "n_steps", "batch_size",
     "n_epochs", "gamma", "gae_lambda", "ent_coef", "vf_coef", "clip_range", "max_grad_norm",
     "target_kl", "normalize", "torch_threads", "eval_freq", "eval_episodes", "eval_seed",
-    "env_kwargs",
+    "env_kwargs", "n_timesteps",
 })
-_INT_KEYS = ("n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "eval_freq",
+_INT_KEYS = ("n_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "torch_threads", "eval_freq",
              "eval_episodes", "eval_seed")
 _FLOAT_KEYS = ("gamma", "gae_lambda", "ent_coef", "vf_coef", "clip_range", "max_grad_norm")
 _NORMALIZE_KEYS = frozenset({"norm_obs", "norm_reward", "clip_obs", "clip_reward"})
@@ -59,14 +64,14 @@ def check_int(name: str, value: Any, minimum: int) -> int:
 
 
 def load_hyperparams(path: str | Path | None, dynamics: str) -> dict[str, Any]:
-    """Hyperparameters for one plant: ``default:`` updated by the ``<dynamics>:`` section.
+    """Hyperparameters for one plant from a file (module docstring), merged in order.
 
     Parameters
     ----------
     path : str or Path or None
-        YAML file; None for the committed ``benchmarks/ppo.yml``.
+        YAML file; None for the committed ``benchmarks/training/ppo.yml``.
     dynamics : {"linear", "nonlinear"}
-        Which variant section to apply on top of ``default``.
+        Which plant's section applies last.
 
     Returns
     -------
@@ -80,15 +85,19 @@ def load_hyperparams(path: str | Path | None, dynamics: str) -> dict[str, Any]:
     with open(path, encoding="utf-8") as fh:
         data = yaml.safe_load(fh)
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping of env variants (default:, nonlinear:, ...)")
-    unknown = set(data) - {"default", *DYNAMICS}
-    if unknown:
-        raise ValueError(f"{path}: unknown section(s) {sorted(unknown)}; allowed: default, {DYNAMICS}")
+        raise ValueError(f"{path}: expected a mapping ({ENV_ID}:, or default:, nonlinear:, ...)")
+    if ENV_ID in data:
+        sections = zoo_sections(data, dynamics, str(path))
+    else:
+        unknown = set(data) - {"default", *DYNAMICS}
+        if unknown:
+            raise ValueError(f"{path}: unknown section(s) {sorted(unknown)}; allowed: {ENV_ID} and "
+                             f"ballcatch-train, or default and {DYNAMICS}")
+        sections = [data.get(section) or {} for section in ("default", dynamics)]
     hp: dict[str, Any] = {}
-    for section in ("default", dynamics):
-        values = data.get(section) or {}
+    for values in sections:
         if not isinstance(values, dict):
-            raise ValueError(f"{path}: section {section!r} must be a mapping")
+            raise ValueError(f"{path}: every section must be a mapping, got {values!r}")
         hp = _merge(hp, values)
     return copy.deepcopy(hp)
 

@@ -132,7 +132,7 @@ def _write_run(out: Path, hp: dict[str, Any], evals: Any, model: Any, wall: floa
         json.dump(run, fh, indent=2)
 
 
-def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
+def train(dynamics: str = "linear", timesteps: int | None = None, seed: int = 0,
           out: str | Path | None = None, overrides: dict[str, Any] | Iterable[str] | None = None,
           hyperparams: str | Path | None = None, progress_bar: bool = True,
           command: str | None = None) -> Path:
@@ -142,8 +142,9 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
     ----------
     dynamics : {"linear", "nonlinear"}
         Plant of the env (other env fields from the ``env_kwargs`` hyperparameter).
-    timesteps : int
-        Environment steps to train for (stable-baselines3 rounds up to whole rollouts).
+    timesteps : int, optional
+        Environment steps to train for (stable-baselines3 rounds up to whole rollouts);
+        default the hyperparameters' ``n_timesteps`` (1e6 if they have none).
     seed : int
         Seeds torch, numpy, the envs (env i gets ``seed + i``) and PPO; the same seed
         and hyperparameters give the same weights.
@@ -175,11 +176,13 @@ def train(dynamics: str = "linear", timesteps: int = 1_000_000, seed: int = 0,
     from .callbacks import make_callbacks
 
     check_dynamics(dynamics)
-    timesteps = check_int("timesteps", timesteps, 1)
+    if timesteps is not None:
+        check_int("timesteps", timesteps, 1)
     seed = check_int("seed", seed, 0)
     if not isinstance(progress_bar, bool):
         raise TypeError(f"progress_bar must be a bool, got {type(progress_bar).__name__}")
     hp = resolve_hyperparams(dynamics, hyperparams, overrides)
+    timesteps = int(hp.get("n_timesteps", 1_000_000) if timesteps is None else timesteps)
     out = default_out(dynamics, seed) if out is None else Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out {str(out)!r} exists and is not a directory")
