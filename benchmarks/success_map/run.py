@@ -122,53 +122,70 @@ def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = Non
             first = (plan.controllers[0], plan.dynamics[0], plan.configs[0])
             pool = LocalPool(workers, [first], plots=plots)
         try:
-            return _run(plan, out, store, execution, workers, pool, progress, plots, on_chunk_done, t_start)
+            return _MapRun(plan, out, store, execution, workers, pool, progress, plots, on_chunk_done,
+                           t_start).run()
         finally:
             if pool is not None:
                 pool.close()
 
 
-def _complete(stored: dict[str, Rows], E: int) -> set[str]:
-    return {k for k, rows in stored.items() if {r["episode"] for r in rows} >= set(range(E))}
+@dataclass
+class _MapRun:
+    """One call of :func:`run_benchmark`, with the lock on ``out`` held."""
 
+    plan: Plan
+    out: Path
+    store: ResultStore
+    execution: Execution
+    workers: int
+    pool: LocalPool | None
+    progress: bool
+    plots: bool
+    on_chunk_done: Callable[[Chunk, Rows], None] | None
+    t_start: float
 
-def _run(plan: Plan, out: Path, store: ResultStore, execution: Execution, workers: int,
-         pool: LocalPool | None, progress: bool, plots: bool, on_chunk_done: Callable | None,
-         t_start: float) -> BenchmarkResult:
-    """The body of :func:`run_benchmark`, with the lock held."""
-    E = plan.episodes_per_cell
-    chunks = plan.chunks(_complete(store.load(), E))
-    recomputed = {c[0] for ch in chunks for c in ch.cells}
-    cells_reused = plan.grid.n_cells - len(recomputed)
-    episodes_reused = plan.n_episodes - sum(ch.n_episodes for ch in chunks)
-    logger.info("%d episode(s) and %d complete cell(s) reused from %s, %d chunk(s) to run",
-                episodes_reused, cells_reused, store.dir, len(chunks))
-    t_exec = time.perf_counter()
-    n_run = run_chunks(chunks, store, execution.executor, workers, execution.ray_address, progress,
-                       on_chunk_done, pool)
-    t_exec = time.perf_counter() - t_exec
-    rows = _collect_rows(plan, store.load())
-    files: dict[str, Path] = {"episodes": out / "episodes.csv", "summary": out / "summary.json",
-                              "table": out / "summary.txt"}
-    # The heatmaps are drawn in the (warm, otherwise idle) worker processes, if any,
-    # while this process writes the tables.
-    figures = _start_figures(rows, plan, out, pool) if plots else []
-    atomic_write(files["episodes"], csv_text(CSV_COLUMNS, rows))
-    results = summarize(rows, plan.grid, plan.labels, plan.dynamics)
-    atomic_write(files["table"], format_table(results) + "\n")
-    summary = {"benchmark": "ballcatch success map", **plan.to_dict(), "results": results,
-               "run": {"executor": execution.executor, "workers": workers, "chunk_cells": plan.chunk_cells,
-                       "chunks_run": n_run, "cells_reused": cells_reused, "episodes_reused": episodes_reused,
-                       "execute_s": round(t_exec, 3)},
-               "versions": versions()}
-    files.update(_finish_figures(figures))
-    if pool is not None:
-        pool.release()  # the processes wind down while the summary is written
-    summary["run"]["wall_time_s"] = round(time.perf_counter() - t_start, 3)
-    atomic_write(files["summary"], json.dumps(summary, indent=2, default=json_default) + "\n")
-    clear_stale(out)
-    logger.info("success map written to %s in %.1f s", out, time.perf_counter() - t_start)
-    return BenchmarkResult(rows, summary, files, n_run, cells_reused, episodes_reused)
+    def run(self) -> BenchmarkResult:
+        plan, episodes = self.plan, set(range(self.plan.episodes_per_cell))
+        stored = self.store.load()
+        chunks = plan.chunks({k for k, rows in stored.items() if {r["episode"] for r in rows} >= episodes})
+        recomputed = {cell[0] for ch in chunks for cell in ch.cells}
+        stats = {"chunks_run": 0, "cells_reused": plan.grid.n_cells - len(recomputed),
+                 "episodes_reused": plan.n_episodes - sum(ch.n_episodes for ch in chunks)}
+        logger.info("%d episode(s) and %d complete cell(s) reused from %s, %d chunk(s) to run",
+                    stats["episodes_reused"], stats["cells_reused"], self.store.dir, len(chunks))
+        t_exec = time.perf_counter()
+        ex = self.execution
+        stats["chunks_run"] = run_chunks(chunks, self.store, ex.executor, self.workers, ex.ray_address,
+                                         self.progress, self.on_chunk_done, self.pool)
+        stats["execute_s"] = round(time.perf_counter() - t_exec, 3)
+        rows = _collect_rows(plan, self.store.load())
+        summary, files = self.write_outputs(rows, stats)
+        return BenchmarkResult(rows, summary, files, stats["chunks_run"], stats["cells_reused"],
+                               stats["episodes_reused"])
+
+    def write_outputs(self, rows: Rows, stats: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Path]]:
+        """The tables and maps, each file atomically; the STALE marker goes after the last."""
+        plan, out = self.plan, self.out
+        files: dict[str, Path] = {"episodes": out / "episodes.csv", "summary": out / "summary.json",
+                                  "table": out / "summary.txt"}
+        # The heatmaps are drawn in the (warm, otherwise idle) worker processes, if any,
+        # while this process writes the tables.
+        figures = _start_figures(rows, plan, out, self.pool) if self.plots else []
+        atomic_write(files["episodes"], csv_text(CSV_COLUMNS, rows))
+        results = summarize(rows, plan.grid, plan.labels, plan.dynamics)
+        atomic_write(files["table"], format_table(results) + "\n")
+        summary = {"benchmark": "ballcatch success map", **plan.to_dict(), "results": results,
+                   "run": {"executor": self.execution.executor, "workers": self.workers,
+                           "chunk_cells": plan.chunk_cells, **stats},
+                   "versions": versions()}
+        files.update(_finish_figures(figures))
+        if self.pool is not None:
+            self.pool.release()  # the processes wind down while the summary is written
+        summary["run"]["wall_time_s"] = round(time.perf_counter() - self.t_start, 3)
+        atomic_write(files["summary"], json.dumps(summary, indent=2, default=json_default) + "\n")
+        clear_stale(out)
+        logger.info("success map written to %s in %.1f s", out, time.perf_counter() - self.t_start)
+        return summary, files
 
 
 def _collect_rows(plan: Plan, stored: dict[str, Rows]) -> Rows:

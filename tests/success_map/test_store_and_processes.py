@@ -229,6 +229,19 @@ def _worker_pids(pids: Path) -> list[int]:
     return [int(p.name.split("-")[1]) for p in pids.iterdir() if p.name.startswith("worker")]
 
 
+def _children(parent: int) -> list[int]:
+    """Processes whose parent is ``parent``: the spawned workers and multiprocessing's resource tracker."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == parent:
+            out.append(int(stat.parent.name))
+    return out
+
+
 def _gone_within(pids: list[int], seconds: float) -> bool:
     deadline = time.monotonic() + seconds
     while any(_alive(p) for p in pids) and time.monotonic() < deadline:
@@ -239,6 +252,8 @@ def _gone_within(pids: list[int], seconds: float) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_first_interrupt_stops_a_hung_run_at_once_with_one_message(tmp_path, python, subprocess_env, sig):
     proc, pids = _start(tmp_path, python, subprocess_env)
+    children = _children(proc.pid)
+    assert set(_worker_pids(pids)) < set(children)  # the worker, and the resource tracker
     t0 = time.monotonic()
     os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)  # Ctrl-C hits the group
     _, err = proc.communicate(timeout=30)
@@ -247,17 +262,18 @@ def test_first_interrupt_stops_a_hung_run_at_once_with_one_message(tmp_path, pyt
     assert elapsed < 3.0, elapsed  # about 0.1 s on an idle machine; the rest is margin for a busy one
     assert "Traceback" not in err and err.count("interrupted") == 1
     assert "rerun the same command to resume" in err
-    assert _gone_within(_worker_pids(pids), 5.0)
+    assert _gone_within(children, 5.0)
 
 
 @pytest.mark.parametrize("how", ["SIGKILL", "os._exit"])
 def test_workers_exit_when_the_main_process_dies(tmp_path, python, subprocess_env, how):
     extra = {bench_policies.OS_EXIT_ENV: "0.5"} if how == "os._exit" else None
     proc, pids = _start(tmp_path, python, subprocess_env, extra)
-    workers = _worker_pids(pids)  # (with os._exit, the main process may be gone already)
-    assert workers
+    # (with os._exit the main process may be gone already, its children adopted by init)
+    children = set(_worker_pids(pids)) | set(_children(proc.pid))
     if how == "SIGKILL":
+        assert len(children) >= 2  # the worker, and the resource tracker
         proc.kill()
     proc.communicate(timeout=30)
     assert proc.returncode == (-signal.SIGKILL if how == "SIGKILL" else 7)
-    assert _gone_within(workers, 5.0)
+    assert _gone_within(sorted(children), 5.0)
