@@ -275,7 +275,8 @@ def _ray(chunks: list[Chunk], address: str | None) -> Iterator[Outcome]:
     if not ray.is_initialized():
         local = address in (None, "", "local")
         try:
-            ray.init(address=None if local else address, include_dashboard=False, log_to_driver=False)
+            # "local": a new Ray for this run, never a cluster some other program started here
+            ray.init(address="local" if local else address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             if local:
                 raise ExecutorUnavailable(f"could not start a local Ray: {exc}") from None

@@ -194,14 +194,14 @@ def test_warm_up_hands_its_terminal_set_to_this_process(monkeypatch):
     assert cache.pending_sets
     sets_module.clear_admissible_sets()
     model = linear_model(config)
+    handed = cache.pending_sets
     shared = cache.get(mpc, "linear", config, model)._shortcut_set  # adopts the handed-over sets first
-    adopted = set(sets_module.cached_admissible_sets())
-    assert adopted and not cache.pending_sets
+    assert not cache.pending_sets
+    assert len(sets_module.cached_admissible_sets()) == handed  # built from them: nothing computed here
     sets_module.clear_admissible_sets()
     from controllers import MPCController
 
     fresh = MPCController(model)._shortcut_set
-    assert set(sets_module.cached_admissible_sets()) == adopted  # the same set was computed here now
     np.testing.assert_array_equal(shared.H, fresh.H)
     np.testing.assert_array_equal(shared.h, fresh.h)
 

@@ -187,10 +187,18 @@ def test_more_workers_than_cores_are_capped_with_a_warning(caplog):
     assert check_executor("local", 1) == 1 and check_executor("ray", cores + 1) == cores + 1
 
 
-def test_ray_without_a_cluster_is_one_clear_line(tmp_path, capsys):
+def test_ray_without_a_cluster_is_one_clear_line(tmp_path, capsys, monkeypatch):
     pytest.importorskip("ray")
-    if Path("/tmp/ray/ray_current_cluster").exists() or os.environ.get("RAY_ADDRESS"):
-        pytest.skip("a Ray cluster seems to be running here")
+    import ray._private.services as services
+
+    # Ray's own lookup of "auto", made blind to clusters other programs run on this machine.
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    def no_gcs() -> list:
+        return []
+
+    no_gcs.cache_clear = lambda: None  # ray clears the (lru-cached) original's cache
+    monkeypatch.setattr(services, "find_gcs_addresses", no_gcs, raising=False)
+    monkeypatch.setattr(services, "find_bootstrap_address", lambda *a, **k: None, raising=False)
     code = main(["--grid", TINY, "--controllers", "lqr", "--executor", "ray", "--ray-address", "auto",
                  "--out", str(tmp_path / "r"), "--no-progress"])
     err = capsys.readouterr().err
