@@ -13,7 +13,7 @@ from ballcatch_env import BallCatchConfig, BallCatchEnv, BallCatchVectorEnv
 from benchmarks.ceiling import catchable
 from benchmarks.ceiling.__main__ import main as ceiling_main
 from benchmarks.ceiling.cells import CSV_COLUMNS, compute_ceiling, read_ceiling
-from benchmarks.grid import parse_grid
+from benchmarks.success_map.grid import parse_grid
 from controllers import InterceptMPC, LQRController, MPCController
 
 CONFIG = BallCatchConfig(p_y0_range=(0.0, 0.0))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ballcatch_env import BallCatchEnv, linear_model, nonlinear_step, start_state
-from benchmarks.intercept_eval import run_cells
+from benchmarks.speed.intercept_eval import run_cells
 from controllers.intercept_nonlinear import NonlinearCatchPlanner
 
 ENV = BallCatchEnv(dynamics="nonlinear", p_y0_range=(0.0, 0.0))

@@ -18,7 +18,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from ..success_map import parse_env_kwargs
+from ..success_map.plan import parse_env_kwargs
 from .cells import compute_ceiling
 
 __all__ = ["build_parser", "cli", "main"]

@@ -26,8 +26,8 @@ from tqdm.auto import tqdm
 from ballcatch_env import DYNAMICS, BallCatchConfig, BallCatchEnv
 from controllers.catch import RULE_SETS
 
-from ..grid import Grid, parse_grid
-from ..success_map import seed_of
+from ..success_map.grid import Grid, parse_grid
+from ..success_map.plan import seed_of
 
 __all__ = ["CSV_COLUMNS", "cell_p_y0", "code_fingerprint", "compute_ceiling", "read_ceiling"]
 

@@ -1,6 +1,6 @@
 """InterceptMPC step times along closed loops, beside the bare solves of the same problems.
 
-    python -m benchmarks.intercept_speed [--grid paper] [--every 3] [--selection cheapest]
+    python -m benchmarks.speed.intercept_speed [--grid paper] [--every 3] [--selection cheapest]
 
 Runs one episode per grid cell (every ``--every``-th cell, p_y0 = 0, linear plant) and
 prints the median and p95 per step of: ``predict`` (what the env loop pays), the bare
@@ -19,7 +19,7 @@ import numpy as np
 from ballcatch_env import BallCatchEnv
 from controllers import InterceptMPC
 
-from .grid import parse_grid
+from ..success_map.grid import parse_grid
 
 
 def run(grid: str, every: int, selection: str) -> dict[str, np.ndarray]:

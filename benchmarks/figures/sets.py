@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.patches import Polygon as PolygonPatch
 
-from ballcatch_env import BallCatchConfig, linear_model
+from ballcatch_env import BallCatchConfig, linear_model, start_state
 from controllers import (
     LQRController,
     Polytope,
@@ -26,14 +26,14 @@ from controllers import (
     terminal_set,
 )
 
-from .fig_common import DEFAULT_CASE, new_figure, save_figure
+from .common import DEFAULT_CASE, new_figure, save_figure
 
 __all__ = ["fig_2", "fig_3", "fig_4", "FIG4_STATE", "terminal_sets", "slice_2d"]
 
 logger = logging.getLogger(__name__)
 
 #: Initial state of the paper's Fig. 4: px = -0.01, py = 0.01, pz = 0.01, vz = -0.1.
-FIG4_STATE = np.array([-0.01, 0.01, 0.01, 0.0, 0.0, -0.1, 0.0, 0.0])
+FIG4_STATE = start_state(p_z0=0.01, p_x0=-0.01, v_bz=0.1, p_y0=0.01)
 
 _XF_COLOR = "tab:blue"
 _X1_COLOR = "cyan"
@@ -86,8 +86,13 @@ def _draw(ax: Axes, vertices: np.ndarray, color: str, label: str, fill: bool = T
 
 
 def _default_state() -> np.ndarray:
-    c = DEFAULT_CASE
-    return np.array([c["p_x0"], c["p_y0"], c["p_z0"], 0.0, 0.0, -c["v_bz"], 0.0, 0.0])
+    return start_state(**DEFAULT_CASE)
+
+
+def _two_panels(sets: Mapping[str, tuple[LQRController, TerminalSet]] | None) -> tuple:
+    """The sets (computed if None), a figure with a panel per preset, and the default state."""
+    fig, axes = new_figure(1, 2, 11, 4.8)
+    return (terminal_sets() if sets is None else sets), fig, axes, _default_state()
 
 
 def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalSet]] | None = None) -> Path:
@@ -97,19 +102,10 @@ def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalS
     velocity (dashed) and the default case itself. Right: the ``"physical"`` preset,
     where X_f degenerates to the segment pz = 0 (and vz = 0).
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    sets : mapping, optional
-        Output of :func:`terminal_sets` (computed when omitted).
-
-    Returns
-    -------
-    Path of ``fig2_terminal_set_px_pz.png``.
+    ``sets``: the output of :func:`terminal_sets` (computed when omitted). Returns the
+    path of ``fig2_terminal_set_px_pz.png``.
     """
-    sets = terminal_sets() if sets is None else sets
-    fig, axes = new_figure(1, 2, 11, 4.8)
-    x0 = _default_state()
+    sets, fig, axes, x0 = _two_panels(sets)
     for ax, preset in zip(axes[0], ("paper", "physical")):
         lqr, xf = sets[preset]
         x1 = feasible_set_lifted(lqr.model, xf, N=1)
@@ -143,19 +139,9 @@ def fig_2(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalS
 def fig_3(out_dir: str | Path, sets: Mapping[str, tuple[LQRController, TerminalSet]] | None = None) -> Path:
     """Fig. 3: X_f (blue) projected onto (pz, vz); the physical preset's X_f is a point.
 
-    Parameters
-    ----------
-    out_dir : str or Path
-    sets : mapping, optional
-        Output of :func:`terminal_sets` (computed when omitted).
-
-    Returns
-    -------
-    Path of ``fig3_terminal_set_pz_vz.png``.
+    Arguments as :func:`fig_2`. Returns the path of ``fig3_terminal_set_pz_vz.png``.
     """
-    sets = terminal_sets() if sets is None else sets
-    fig, axes = new_figure(1, 2, 11, 4.8)
-    x0 = _default_state()
+    sets, fig, axes, x0 = _two_panels(sets)
     for ax, preset in zip(axes[0], ("paper", "physical")):
         _, xf = sets[preset]
         v_xf = xf.project((2, 5))

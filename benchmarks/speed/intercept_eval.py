@@ -7,7 +7,7 @@ counts catches (``info["is_success"]``) and catches within eq. 15 (episodes whos
 process CPU time of ``plan()``) beside the bare Clarabel solve time of the same steps, and
 writes one CSV row per cell.
 
-    python -m benchmarks.intercept_eval --grid paper --workers 2 --out results/intercept_nl.csv
+    python -m benchmarks.speed.intercept_eval --grid paper --workers 2 --out results/intercept_nl.csv
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ballcatch_env import BallCatchVectorEnv
-from benchmarks.grid import parse_grid
+from benchmarks.success_map.grid import parse_grid
 
 __all__ = ["run_cells", "main"]
 

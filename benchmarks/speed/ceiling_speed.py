@@ -1,6 +1,6 @@
 """Wall time of the ceiling over a grid, one plant and one rule set, from an empty cache.
 
-    python -m benchmarks.ceiling_speed [--grid paper] [--rules eq15] [--workers 2]
+    python -m benchmarks.speed.ceiling_speed [--grid paper] [--rules eq15] [--workers 2]
 
 Prints the wall time (goal: paper grid, linear plant, one rule set <= 30 s on 2 cores),
 the number of catch programs solved in this process (serial reference run, ``--workers 1``
@@ -18,8 +18,8 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, start_state
 
-from .ceiling.cells import compute_ceiling
-from .grid import parse_grid
+from ..ceiling.cells import compute_ceiling
+from ..success_map.grid import parse_grid
 
 
 def main(argv: list[str] | None = None) -> None:
