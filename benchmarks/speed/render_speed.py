@@ -1,6 +1,6 @@
 """Frames/s of the env's ``rgb_array`` renderer against the former matplotlib figure, same run.
 
-    python -m benchmarks.render_speed [--episodes 20] [--reference-frames 60] [--size 480]
+    python -m benchmarks.speed.render_speed [--episodes 20] [--reference-frames 60] [--size 480]
 
 Records seeded episodes of the default env under clipped LQR (random starts, the
 benchmark's kind of episode), then replays their states through
