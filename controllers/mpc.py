@@ -105,7 +105,8 @@ class MPCController(Controller):
     lqr_shortcut : bool
         Return K x without solving where x lies in X_f (valid only with the DARE P).
         Where X_f is not also the terminal constraint and would take more than
-        ``EAGER_XF_LPS`` LPs, it is computed at the first solve, not at construction.
+        ``EAGER_XF_LPS`` LPs, the shortcut is off (the QP gives K x there anyway, to the
+        solver's tolerance), so no weights make construction or the first solve slow.
 
     Attributes
     ----------
@@ -161,6 +162,11 @@ class MPCController(Controller):
         self._xf: TerminalSet | None = terminal_set_within(model, self.K, EAGER_XF_LPS) \
             if self._use_shortcut else None
         self.terminal_set = self._choose_terminal(terminal)
+        if self._use_shortcut and self._xf is None:
+            # X_f is no constraint here and too expensive to compute just for a shortcut
+            # whose answer the QP gives anyway (K x inside X_f, to solver tolerance).
+            logger.info("MPC: X_f needs more than %d LPs; the LQR shortcut is off", EAGER_XF_LPS)
+            self._use_shortcut = False
         qp = build_condensed_qp(model, self.horizon, self.Q, self.R, self.P, self.terminal_set)
         self._qp = qp
         self._hard = make_backend(solver, qp)

@@ -36,21 +36,25 @@ def test_horizon_beyond_the_limit_is_refused_before_any_work():
 
 
 # ------------------------------------------------------------------ lazy X_f
-def test_expensive_shortcut_set_waits_for_the_first_solve(monkeypatch):
+def test_expensive_shortcut_set_turns_the_shortcut_off(monkeypatch):
     import controllers.mpc as mpc_module
 
     set_cache.clear_admissible_sets()
-    slow = MPCController(PHYSICAL, R=1e5 * np.eye(3), lqr_shortcut=False)  # X_f once took 24 s here
+    slow = MPCController(PHYSICAL, R=1e5 * np.eye(3))  # X_f took 24 s here, then 33 s at the first solve
     assert slow.terminal_set is None and slow._shortcut_set is None
     assert not set_cache.cached_admissible_sets()  # no X_f: 0 <= f proved it flat by one LP
+    slow.predict(np.zeros(8))
+    assert not slow.last_info[0].lqr_shortcut and not set_cache.cached_admissible_sets()
     monkeypatch.setattr(mpc_module, "EAGER_XF_LPS", 10)  # the paper weights' X_f needs 84 LPs
-    mpc = MPCController(PHYSICAL)
-    assert mpc._xf is None and not set_cache.cached_admissible_sets()
-    mpc.predict(np.zeros(8))  # the target state lies in X_f: the shortcut still applies
-    assert mpc.last_info[0].lqr_shortcut and len(set_cache.cached_admissible_sets()) == 1
-    xf = terminal_set(PHYSICAL, mpc.K)
-    np.testing.assert_array_equal(mpc._shortcut_set.H, xf.H)
-    np.testing.assert_array_equal(mpc._shortcut_set.h, xf.h)
+    mpc, ref = MPCController(PHYSICAL), MPCController(PHYSICAL, lqr_shortcut=False)
+    monkeypatch.setattr(mpc_module, "EAGER_XF_LPS", 256)
+    fast = MPCController(PHYSICAL)
+    x = np.array([0.05, -0.02, 0.0, 0.1, 0.0, 0.0, 0.02, 0.0])
+    for ctrl in (mpc, ref, fast):
+        ctrl.predict(x)
+    assert not mpc.last_info[0].lqr_shortcut
+    np.testing.assert_allclose(mpc.predict(x)[0], ref.predict(x)[0], atol=0)
+    np.testing.assert_allclose(mpc.predict(x)[0], fast.predict(x)[0], atol=1e-4)
 
 
 def test_cheap_shortcut_set_is_built_at_construction_and_identical():
