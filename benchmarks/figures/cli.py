@@ -1,4 +1,4 @@
-"""``ballcatch-figures`` (``python -m benchmarks.figures``): regenerate the paper's Fig. 2-12 as PNGs.
+"""``ballcatch-figures`` (``python -m benchmarks.figures``): regenerate Fig. 2-12 (the paper's), 14 as PNGs.
 
 Examples
 --------
@@ -12,6 +12,8 @@ Fig. 2-4 are set computations on the ``"paper"`` preset (Fig. 2 and 3 also show 
 ``"physical"`` preset's flat X_f); Fig. 5-12 are closed-loop episodes of the env from the
 paper's default case (p_z0 = -0.5, p_x0 = 0.3, v_bz = 3, p_y0 = 0) unless the figure says
 otherwise, one column per preset. Fig. 13 (success maps) is ``ballcatch-benchmark``'s.
+Fig. 14 is not the paper's: the paper's MPC against InterceptMPC, one column per plant,
+from a start where the MPC misses (physical preset).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from . import intercept as fig_intercept
 from . import sets as fig_sets
 from . import trajectories as fig_trajectories
 from .common import PRESETS
@@ -45,6 +48,7 @@ FIGURES: dict[int, str] = {
     10: "input weight R sweep, states",
     11: "input weight R sweep, thrust",
     12: "terminal weight P variants",
+    14: "MPC vs InterceptMPC, both plants",
 }
 
 
@@ -91,7 +95,8 @@ def _run(n: int, out_dir: Path, presets: tuple[str, ...] | None, cache: dict) ->
             cache["sets"] = fig_sets.terminal_sets()
         func = {2: fig_sets.fig_2, 3: fig_sets.fig_3, 4: fig_sets.fig_4}[n]
         return func(out_dir, sets=cache["sets"])
-    func = getattr(fig_trajectories, f"fig_{n}")
+    module = fig_intercept if n == 14 else fig_trajectories
+    func = getattr(module, f"fig_{n}")
     return func(out_dir, constraints=presets)
 
 
@@ -106,7 +111,8 @@ def make_figures(out_dir: str | Path = "figures", only: Sequence[int] | None = N
     only : sequence of int, optional
         Figure numbers (keys of :data:`FIGURES`); all by default.
     constraints : {"physical", "paper"}, optional
-        Preset of the episode figures (5-12); both side by side by default. Fig. 2-4
+        Preset of the episode figures (5-12, 14); both side by side by default (Fig. 5
+        and 14: the first preset given, physical by default). Fig. 2-4
         always use the paper preset (with the physical one beside it in Fig. 2, 3).
     progress : bool
         Show a tqdm bar over the figures.
@@ -139,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="figures", type=Path, help="output directory (default: figures/)")
     p.add_argument("--only", default=None, help="comma-separated figure numbers, e.g. 2,3,7 (default: all)")
     p.add_argument("--constraints", choices=PRESETS, default=None,
-                   help="preset of the episode figures 5-12 (default: both, side by side)")
+                   help="preset of the episode figures 5-12 and 14 (default: both, side by side)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     return p

@@ -7,7 +7,7 @@ initial conditions, and the controllers are deterministic.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,8 +22,8 @@ from ballcatch_env import ENV_ID
 
 from ..episodes import SingleEnvBatch, run_episodes
 
-__all__ = ["DEFAULT_CASE", "PRESETS", "SEED", "DPI", "Rollout", "make_env", "rollout",
-           "new_figure", "save_figure", "plot_until_catch", "case_label", "catch_label", "presets_arg"]
+__all__ = ["DEFAULT_CASE", "PRESETS", "SEED", "DPI", "Rollout", "make_env", "rollout", "new_figure",
+           "save_figure", "plot_until_catch", "label_axes", "case_label", "catch_label", "presets_arg"]
 
 logger = logging.getLogger(__name__)
 
@@ -57,6 +57,8 @@ class Rollout:
         relative position moves on a straight segment within an Euler step).
     frames : list of ndarray or None
         ``env.render()`` after the reset and after every step, when asked for.
+    constraint_violations : int
+        The env's count of steps that broke the state constraints (eq. 15), at the end.
     """
 
     t: np.ndarray
@@ -66,6 +68,7 @@ class Rollout:
     catch_time: float | None
     catch_state: np.ndarray | None
     frames: list[np.ndarray] | None = None
+    constraint_violations: int = 0
 
     def until_catch(self) -> tuple[np.ndarray, np.ndarray]:
         """Times and states up to the catch, the catch point last; the whole episode otherwise.
@@ -130,7 +133,8 @@ def rollout(env: gym.Env, controller: Any, options: Mapping[str, float] | None =
     logger.debug("rollout %s from %s: %d steps, success=%s, catch_time=%s",
                  type(controller).__name__, opts, n, success, catch_time)
     return Rollout(t=t, states=x, inputs=inputs.reshape(-1, 3), success=success,
-                   catch_time=catch_time, catch_state=catch_state, frames=frames)
+                   catch_time=catch_time, catch_state=catch_state, frames=frames,
+                   constraint_violations=int(res.constraint_violations[0]))
 
 
 def new_figure(nrows: int, ncols: int, width: float, height: float, **kw: Any) -> tuple[Figure, np.ndarray]:
@@ -150,13 +154,30 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str, dpi: int = DPI) -> 
     return path
 
 
-def plot_until_catch(ax: Axes, ro: Rollout, index: int, label: str, **style: Any) -> None:
-    """Plot state ``index`` of a rollout against time, with a dot at the catch."""
+def plot_until_catch(ax: Axes, ro: Rollout, index: int | Callable[[np.ndarray], np.ndarray], label: str,
+                     **style: Any) -> None:
+    """Plot state ``index`` of a rollout against time, with a dot at the catch.
+
+    ``index`` may instead be a function of the states (k, 8) that returns (k,) values
+    (the distance |p|, say).
+    """
     t, x = ro.until_catch()
-    (line,) = ax.plot(t, x[:, index], label=label, **style)
+    y = index(x) if callable(index) else x[:, index]
+    (line,) = ax.plot(t, y, label=label, **style)
     if ro.success:
-        ax.plot(t[-1], x[-1, index], "o", color=line.get_color(), ms=7, zorder=5,
+        ax.plot(t[-1], y[-1], "o", color=line.get_color(), ms=7, zorder=5,
                 markeredgecolor="k", markeredgewidth=0.6)
+
+
+def label_axes(axes: np.ndarray, rows: Sequence[str]) -> None:
+    """Y labels of a time-series grid (one per row), grids, a zero line, t on the bottom row."""
+    for i, ylabel in enumerate(rows):
+        axes[i, 0].set_ylabel(ylabel)
+        for ax in axes[i]:
+            ax.grid(alpha=0.3)
+            ax.axhline(0.0, color="0.4", lw=0.7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
 
 
 def case_label(options: Mapping[str, float]) -> str:

@@ -25,6 +25,7 @@ from .common import (
     Rollout,
     case_label,
     catch_label,
+    label_axes,
     make_env,
     new_figure,
     plot_until_catch,
@@ -66,16 +67,6 @@ ControllerFactory = Callable[[LinearModel], Any]
 
 def _x0(options: dict[str, float]) -> np.ndarray:
     return start_state(**options)
-
-
-def _label_axes(axes: np.ndarray, rows: Sequence[str]) -> None:
-    for i, ylabel in enumerate(rows):
-        axes[i, 0].set_ylabel(ylabel)
-        for ax in axes[i]:
-            ax.grid(alpha=0.3)
-            ax.axhline(0.0, color="0.4", lw=0.7)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
 
 
 # ---------------------------------------------------------------------- Fig. 5
@@ -144,7 +135,7 @@ def _mpc_vs_lqr(out_dir: str | Path, name: str, title: str,
         axes[0, j].set_title(f"{heading}\n{preset} preset; {case_label(options)}\n"
                              f"$x_0 \\in \\mathbb{{X}}_f$: {'yes' if inside else 'no'}", fontsize=9)
         axes[0, j].legend(fontsize=8)
-    _label_axes(axes, [r for _, r in _STATE_ROWS])
+    label_axes(axes, [r for _, r in _STATE_ROWS])
     fig.suptitle(title)
     return save_figure(fig, out_dir, name)
 
@@ -221,7 +212,7 @@ def _plot_sweep(out_dir: str | Path, name: str, title: str,
             axes[0, j].text(0.03, 0.95, "all variants give the same trajectory", va="top",
                             transform=axes[0, j].transAxes, fontsize=9,
                             bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.6"})
-    _label_axes(axes, ["thrust f [m/s$^2$]"] if thrust else [r for _, r in _STATE_ROWS])
+    label_axes(axes, ["thrust f [m/s$^2$]"] if thrust else [r for _, r in _STATE_ROWS])
     fig.suptitle(title)
     return save_figure(fig, out_dir, name)
 

@@ -87,7 +87,7 @@ def test_only_99_from_the_command_line_has_no_traceback(tmp_path, python, subpro
 
 def test_parse_only_order_and_defaults():
     assert parse_only("7, 2,7") == [7, 2]
-    assert parse_only(None) == sorted(FIGURES) == list(range(2, 13))
+    assert parse_only(None) == sorted(FIGURES) == [*range(2, 13), 14]
 
 
 def test_console_entry_returns_exit_status_zero(tmp_path):
