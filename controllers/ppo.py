@@ -29,7 +29,10 @@ logger = logging.getLogger(__name__)
 #: Directory of the shipped agents.
 AGENTS_DIR = Path(__file__).resolve().parent / "agents"
 #: Shipped agent names and the plant (``dynamics``) each was trained on.
-SHIPPED_AGENTS = {"default": "linear", "nonlinear": "nonlinear"}
+#: Shipped agent name -> plant. The ``-eq15`` agents were trained under the env's
+#: ``constraint_mode="penalize"`` to keep the paper's eq. 15 (see ``agents/README.md``).
+SHIPPED_AGENTS = {"default": "linear", "nonlinear": "nonlinear", "linear-eq15": "linear",
+                  "nonlinear-eq15": "nonlinear"}
 
 _NORM_SUFFIX = "_vecnormalize.pkl"
 
@@ -113,8 +116,9 @@ class PPOPolicy(Controller):
         ----------
         name_or_path : str or Path
             ``"default"``: the shipped agent for the default env (linear plant);
-            ``"nonlinear"``: the shipped agent for ``dynamics="nonlinear"``. Anything
-            else is a path: a run directory written by ``ballcatch-train`` (its final
+            ``"nonlinear"``: the shipped agent for ``dynamics="nonlinear"``;
+            ``"linear-eq15"``, ``"nonlinear-eq15"``: agents trained to keep eq. 15
+            (``constraint_mode="penalize"``). Anything else is a path: a run directory written by ``ballcatch-train`` (its final
             ``model.zip``) or a model zip, whose normalization statistics are read
             from ``<stem>_vecnormalize.pkl`` beside it.
         device : str

@@ -42,7 +42,9 @@ def evaluate_success(predict: Callable[[np.ndarray], np.ndarray], dynamics: str 
     -------
     dict
         ``success_rate`` (fraction of ``info["is_success"]`` at episode end),
-        ``mean_return`` and ``mean_length`` (steps).
+        ``eq15_success_rate`` (catches in episodes that never broke eq. 15),
+        ``eq15_episode_rate`` (episodes that never broke eq. 15), ``mean_return`` and
+        ``mean_length`` (steps).
     """
     check_dynamics(dynamics)
     episodes = check_int("episodes", episodes, 1)
@@ -50,5 +52,8 @@ def evaluate_success(predict: Callable[[np.ndarray], np.ndarray], dynamics: str 
     env = BallCatchVectorEnv(num_envs=episodes, dynamics=dynamics, **dict(env_kwargs or {}))
     res = run_episodes(env, predict, seed=seed)
     env.close()
-    return {"success_rate": float(res.success.mean()), "mean_return": float(res.returns.mean()),
+    clean = res.constraint_violations == 0
+    return {"success_rate": float(res.success.mean()),
+            "eq15_success_rate": float((res.success & clean).mean()),
+            "eq15_episode_rate": float(clean.mean()), "mean_return": float(res.returns.mean()),
             "mean_length": float(res.steps.mean())}

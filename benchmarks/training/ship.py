@@ -4,6 +4,7 @@
 
     python -m benchmarks.training.ship --run runs/ppo_linear_seed0 --name default
     python -m benchmarks.training.ship --run runs/ppo_nonlinear_seed0 --name nonlinear
+    python -m benchmarks.training.ship --run runs/nl_eq15 --name nonlinear-eq15
 
 Copies ``<checkpoint>.zip`` and ``<checkpoint>_vecnormalize.pkl`` of the run to
 ``controllers/agents/<name>.zip`` / ``<name>_vecnormalize.pkl`` and writes
@@ -104,7 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.training.ship",
                                 description=__doc__.split("\n\n")[0])
     p.add_argument("--run", type=Path, required=True, help="run directory written by ballcatch-train")
-    p.add_argument("--name", required=True, choices=("default", "nonlinear"))
+    from controllers.ppo import SHIPPED_AGENTS
+
+    p.add_argument("--name", required=True, choices=tuple(SHIPPED_AGENTS))
     p.add_argument("--checkpoint", default="best_model", choices=("best_model", "model"))
     args = p.parse_args(argv)
     out = ship(args.run, args.name, args.checkpoint)
@@ -112,8 +115,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         meta = json.load(fh)
     print(f"wrote {out}")
     for n in (str(s) for s in BENCH_SIZES):
-        print(f"n={n}: PPO {meta['benchmark_ppo'][n]['success_rate']:.3f}, "
-              f"clipped LQR {meta['benchmark_lqr_clipped'][n]['success_rate']:.3f}")
+        ppo, lqr = meta["benchmark_ppo"][n], meta["benchmark_lqr_clipped"][n]
+        print(f"n={n}: PPO {ppo['success_rate']:.3f} (within eq. 15 {ppo['eq15_success_rate']:.3f}), "
+              f"clipped LQR {lqr['success_rate']:.3f} ({lqr['eq15_success_rate']:.3f})")
     return 0
 
 
