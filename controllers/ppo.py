@@ -118,9 +118,10 @@ class PPOPolicy(Controller):
             ``"default"``: the shipped agent for the default env (linear plant);
             ``"nonlinear"``: the shipped agent for ``dynamics="nonlinear"``;
             ``"linear-eq15"``, ``"nonlinear-eq15"``: agents trained to keep eq. 15
-            (``constraint_mode="penalize"``). Anything else is a path: a run directory written by ``ballcatch-train`` (its final
-            ``model.zip``) or a model zip, whose normalization statistics are read
-            from ``<stem>_vecnormalize.pkl`` beside it.
+            (``constraint_mode="penalize"``). Anything else is a path: a run directory
+            written by ``ballcatch-train`` (its final ``model.zip``) or a model zip,
+            whose normalization statistics are read from ``<stem>_vecnormalize.pkl``
+            beside it.
         device : str
             Torch device for the network.
         trainable : bool

@@ -28,8 +28,11 @@ TINY_STEPS = 2048
 # env.reset(seed=10_000 + i), i < 50, of the default env config with each plant.
 # Measured when the agents were committed: default 0.84, nonlinear 0.60 (see
 # controllers/agents/*.json); each guard is 3 episodes below; not tuned to pass.
-SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54}
-SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear"}
+# For the -eq15 agents the guard is on catches in episodes that kept eq. 15 throughout
+# (linear-eq15 measured 0.82 on these 50 episodes, every catch within eq. 15).
+SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54, "linear-eq15": 0.76}
+SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear", "linear-eq15": "linear",
+                 "nonlinear-eq15": "nonlinear"}
 GUARD_EPISODES = 50
 GUARD_SEED = 10_000
 
@@ -302,7 +305,8 @@ def test_inference_load_skips_the_optimizer_and_predicts_the_same(tmp_path):
 def test_shipped_success_guard(shipped):
     name, policy = shipped
     res = evaluate_success(lambda o: policy.predict(o)[0], SHIPPED_PLANT[name], GUARD_EPISODES, GUARD_SEED)
-    assert res["success_rate"] >= SHIPPED_SUCCESS_THRESHOLD[name], res
+    key = "eq15_success_rate" if name.endswith("-eq15") else "success_rate"
+    assert res[key] >= SHIPPED_SUCCESS_THRESHOLD[name], res
 
 
 @pytest.mark.parametrize("bad", [
