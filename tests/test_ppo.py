@@ -131,6 +131,26 @@ def test_observation_normalization_is_applied(runs):
     assert not np.allclose(np.clip(raw, -1, 1), policy.predict(_observations())[0])
 
 
+def test_init_starts_from_the_agent_and_its_statistics(runs, tmp_path):
+    import pickle
+
+    a = runs[0]
+    d = train("linear", TINY_STEPS, seed=5, out=tmp_path / "d", overrides=TINY, progress_bar=False,
+              init=a, command="ballcatch-train --init a")
+    # a step of training from a's weights stays near them; a fresh seed-5 run does not
+    wa, wd = _weights(a / "best_model.zip"), _weights(d / "model.zip")
+    fresh = _weights(runs[2] / "model.zip")
+    key = next(k for k in wa if k.endswith("weight"))
+    assert np.abs(wd[key] - wa[key]).mean() < np.abs(fresh[key] - wa[key]).mean()
+    with open(a / "best_model_vecnormalize.pkl", "rb") as fh:
+        count_a = pickle.load(fh).obs_rms.count
+    with open(d / "model_vecnormalize.pkl", "rb") as fh:
+        assert pickle.load(fh).obs_rms.count > count_a  # statistics carried on, not restarted
+    with pytest.raises(ValueError, match="init"):
+        train("linear", TINY_STEPS, out=tmp_path / "e", overrides=TINY, progress_bar=False,
+              init=tmp_path / "nothing")
+
+
 def test_same_seed_same_weights_different_seed_differs(runs):
     a, b, c = (_weights(r) for r in runs)
     assert a.keys() == b.keys()

@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hyperparameter YAML (default: the committed benchmarks/training/ppo.yml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a hyperparameter (repeatable; value parsed as YAML)")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from a trained agent (run directory or model zip): a curriculum stage")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -52,7 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "ballcatch-train " + shlex.join(cmd_args)
     try:
         out = train(args.dynamics, args.timesteps, args.seed, args.out, args.overrides,
-                    args.hyperparams, progress_bar=not args.no_progress, command=command)
+                    args.hyperparams, progress_bar=not args.no_progress, command=command,
+                    init=args.init)
     except (ValueError, TypeError) as exc:
         parser.error(str(exc))
     with open(out / "run.json", encoding="utf-8") as fh:

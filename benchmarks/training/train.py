@@ -92,8 +92,20 @@ def _jsonable(hp: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(hp, default=str))
 
 
-def _make_model(hp: dict[str, Any], dynamics: str, seed: int) -> Any:
-    """The PPO model on its (normalized) vector of training envs."""
+def _init_files(init: str | Path) -> tuple[Path, Path | None]:
+    """The model zip of ``init`` (a run directory: its ``best_model.zip``; or a zip) and its
+    ``<stem>_vecnormalize.pkl`` (None if absent)."""
+    init = Path(init)
+    zip_path = init / "best_model.zip" if init.is_dir() else init
+    if not zip_path.is_file():
+        raise ValueError(f"init {str(init)!r}: no model zip at {zip_path}")
+    pkl = zip_path.with_name(zip_path.stem + "_vecnormalize.pkl")
+    return zip_path, pkl if pkl.is_file() else None
+
+
+def _make_model(hp: dict[str, Any], dynamics: str, seed: int, init: str | Path | None = None) -> Any:
+    """The PPO model on its (normalized) vector of training envs; ``init`` starts it from a
+    trained agent's weights and observation statistics (a curriculum's next stage)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
@@ -102,11 +114,19 @@ def _make_model(hp: dict[str, Any], dynamics: str, seed: int) -> Any:
     venv = make_vec_env(ENV_ID, n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
                         env_kwargs={"dynamics": dynamics, **env_kwargs(hp, dynamics)})
     norm = normalize_kwargs(hp.get("normalize", True))
-    if norm is not None:
+    init_zip, init_pkl = _init_files(init) if init is not None else (None, None)
+    if norm is not None and init_pkl is not None:
+        venv = VecNormalize.load(str(init_pkl), venv)
+        venv.training = True
+    elif norm is not None:
         venv = VecNormalize(venv, gamma=hp.get("gamma", 0.99), **norm)
-    return PPO(hp.get("policy", "MlpPolicy"), venv, learning_rate=learning_rate_schedule(hp["learning_rate"]),
-               policy_kwargs=policy_kwargs(hp.get("policy_kwargs") or {}), seed=seed, verbose=0,
-               device="cpu", **{k: hp[k] for k in _PPO_KEYS if k in hp})
+    model = PPO(hp.get("policy", "MlpPolicy"), venv,
+                learning_rate=learning_rate_schedule(hp["learning_rate"]),
+                policy_kwargs=policy_kwargs(hp.get("policy_kwargs") or {}), seed=seed, verbose=0,
+                device="cpu", **{k: hp[k] for k in _PPO_KEYS if k in hp})
+    if init_zip is not None:
+        model.set_parameters(str(init_zip), exact_match=True, device="cpu")
+    return model
 
 
 def _write_run(out: Path, hp: dict[str, Any], evals: Any, model: Any, wall: float,
@@ -135,7 +155,7 @@ def _write_run(out: Path, hp: dict[str, Any], evals: Any, model: Any, wall: floa
 def train(dynamics: str = "linear", timesteps: int | None = None, seed: int = 0,
           out: str | Path | None = None, overrides: dict[str, Any] | Iterable[str] | None = None,
           hyperparams: str | Path | None = None, progress_bar: bool = True,
-          command: str | None = None) -> Path:
+          command: str | None = None, init: str | Path | None = None) -> Path:
     """Train PPO on ``gym.make("BallCatch-v0", dynamics=dynamics)`` and write a run directory.
 
     Parameters
@@ -159,6 +179,11 @@ def train(dynamics: str = "linear", timesteps: int | None = None, seed: int = 0,
         Show a tqdm progress bar (on stderr).
     command : str, optional
         The command line to record in the run's config (the CLI passes its own).
+    init : str or Path, optional
+        Start from a trained agent: a run directory (its ``best_model.zip``) or a model
+        zip, with its ``_vecnormalize.pkl`` statistics where they exist. The network must
+        match the hyperparameters'. For a curriculum: train on near starts, then go on
+        from that agent on a wider box.
 
     Returns
     -------
@@ -190,7 +215,7 @@ def train(dynamics: str = "linear", timesteps: int | None = None, seed: int = 0,
 
     torch.set_num_threads(hp.get("torch_threads", 1))
     set_random_seed(seed)
-    model = _make_model(hp, dynamics, seed)
+    model = _make_model(hp, dynamics, seed, init)
     model.set_logger(configure(str(out), ["csv"]))
     callbacks = make_callbacks(timesteps, hp, dynamics, out, progress_bar)
     logger.info("training PPO on %s (%s) for %d steps, seed %d -> %s", ENV_ID, dynamics, timesteps, seed, out)
