@@ -13,6 +13,25 @@ ROOT = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_env_loops():
+    """Compile the env's numba loops once, before any test, so that their disk cache exists
+    when tests start subprocesses (which would otherwise each compile them, slowly, on a
+    fresh clone, and race to write the cache)."""
+    from ballcatch_env import BallCatchEnv, BallCatchVectorEnv, kernels
+
+    if not kernels.AVAILABLE:
+        return
+    for dynamics in ("linear", "nonlinear"):
+        env = BallCatchEnv(dynamics=dynamics)
+        env.reset(seed=0)
+        env.step(np.zeros(3, np.float32))
+        vec = BallCatchVectorEnv(num_envs=2, dynamics=dynamics)
+        vec.reset(seed=0)
+        for dtype in (np.float32, np.float64):
+            vec.step(np.zeros((2, 3), dtype))
+
+
 @pytest.fixture
 def assert_png():
     """``assert_png(path, min_colours=50)``: a PNG with real content (not a blank canvas)."""
