@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ballcatch_env import DYNAMICS
+from ballcatch_env import DYNAMICS, BallCatchConfig
 
 from .executors import EXECUTORS, ChunkFailures, ExecutorUnavailable
 from .plan import Plan, parse_env_kwargs
@@ -27,9 +27,24 @@ from .specs import DEFAULT_CONTROLLERS, parse_spec
 from .store import OutputBusy
 from .summary import format_table
 
-__all__ = ["build_parser", "cli", "main"]
+__all__ = ["PRESETS", "build_parser", "cli", "main", "parse_args"]
 
 PROG = "ballcatch-benchmark"
+
+#: ``--preset`` name -> the flags it stands for (explicit flags override each one).
+PRESETS: dict[str, dict[str, Any]] = {
+    "compare": {"grid": "paper", "controllers": "intercept,mpc,lqr,ppo-eq15,ppo-free",
+                "dynamics": "linear,nonlinear", "env_kwargs": "p_y0_range=(0,0)", "ceiling": True},
+}
+_PRESET_HELP = (
+    "a bundle of flags; explicit flags override each of them. 'compare': every controller "
+    "(intercept, mpc, lqr, ppo-eq15, ppo-free) on both plants with the ceiling, on the paper grid with "
+    "p_y0 = 0 (--grid paper --dynamics linear,nonlinear --env-kwargs 'p_y0_range=(0,0)' --ceiling), "
+    "physical preset, constraint_mode='count': every controller runs in the same env, so both PPO agents "
+    "run on their own terms and 'in eq.15' (catches in episodes that never broke eq. 15) is exactly "
+    "what constraint_mode='terminate' would count as catches, while 'success' shows what breaking "
+    "eq. 15 buys. ppo-eq15 is left out with a warning where its agents are not shipped "
+    "(an error under an explicit --controllers ppo-eq15)")
 
 
 def _csv_list(text: str) -> list[str]:
@@ -45,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="preset (default, paper) or 'p_z0=START:STOP:NUM,p_x0=...,v_bz=...' "
                         "(NUM evenly spaced values, ends included)")
     p.add_argument("--controllers", default=None,
-                   help="comma list of mpc, lqr, ppo (also module:attr, .zip or an rl-zoo run "
+                   help="comma list of mpc, lqr, intercept, ppo, ppo-free, ppo-eq15 (also module:attr, "
+                        ".zip or an rl-zoo run "
                         f"directory); '' for none (default: {','.join(DEFAULT_CONTROLLERS)}, leaving out, "
                         "with a warning, any that is not available)")
     p.add_argument("--policy", action="append", default=[], metavar="MODULE:ATTR|PATH.zip|RUN_DIR",
@@ -71,16 +87,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--chunk-cells", type=int, default=None, help="cells per task (default ~64 episodes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG heatmaps")
+    p.add_argument("--ceiling", action="store_true", default=None,
+                   help="also compute the ceiling (rule sets eq15 and free; ceiling.csv, resumable) and "
+                        "report per controller caught/catchable and catches the ceiling calls impossible")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=None, help=_PRESET_HELP)
     p.add_argument("-v", "--verbose", action="store_true", help="log debug information")
     return p
 
 
-def _available_defaults(dynamics: list[str]) -> list[str]:
-    """The default controllers that can be built; warns about the others."""
+def _available(names: Sequence[str], dynamics: list[str], env_kwargs: dict[str, Any]) -> list[str]:
+    """The controllers of ``names`` that can be built for the run's plants; warns about the others."""
+    try:
+        configs = [BallCatchConfig(**env_kwargs, dynamics=d) for d in dynamics if d in DYNAMICS]
+    except (TypeError, ValueError):
+        configs = []  # Plan.build reports the bad config
     out = []
-    for name in DEFAULT_CONTROLLERS:
+    for name in names:
         try:
-            parse_spec(name).resolve(tuple(d for d in dynamics if d in DYNAMICS) or ("linear",))
+            parse_spec(name).resolve(configs or ["linear"])
             out.append(name)
         except ImportError as exc:
             print(f"{PROG}: warning: leaving out {name}: {exc}", file=sys.stderr)
@@ -106,12 +130,39 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line with ``--preset``'s flags filled in where not given explicitly.
+
+    A preset's controllers are, like the default set, filtered by availability
+    (``args.implicit_controllers``); explicit ``--controllers`` are not.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    preset = PRESETS.get(args.preset, {})
+    explicit_controllers = args.controllers is not None
+    for key, value in preset.items():
+        if getattr(args, key) == parser.get_default(key) and not _given(argv, key):
+            setattr(args, key, value)
+    args.implicit_controllers = None
+    if not explicit_controllers:
+        args.implicit_controllers = _csv_list(preset.get("controllers", ",".join(DEFAULT_CONTROLLERS)))
+    args.ceiling = bool(args.ceiling)
+    return args
+
+
+def _given(argv: Sequence[str] | None, key: str) -> bool:
+    """Whether the flag of attribute ``key`` is on the command line (an explicit default counts)."""
+    flag = "--" + key.replace("_", "-")
+    return any(a == flag or a.startswith(flag + "=") for a in (sys.argv[1:] if argv is None else argv))
+
+
 def _plan(args: argparse.Namespace) -> Plan:
     dynamics = _csv_list(args.dynamics)
-    controllers = _available_defaults(dynamics) if args.controllers is None else _csv_list(args.controllers)
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    controllers = (_available(args.implicit_controllers, dynamics, env_kwargs)
+                   if args.implicit_controllers is not None else _csv_list(args.controllers))
     return Plan.build(args.grid, controllers + list(args.policy), dynamics, args.episodes_per_cell,
-                      args.seed, parse_env_kwargs(args.env_kwargs), args.chunk_cells,
-                      normalize=not args.no_normalize)
+                      args.seed, env_kwargs, args.chunk_cells, normalize=not args.no_normalize)
 
 
 def _report(result: BenchmarkResult, out: str, plan: Plan) -> None:
@@ -126,7 +177,7 @@ def _report(result: BenchmarkResult, out: str, plan: Plan) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ballcatch-benchmark``; returns the exit status (module docstring)."""
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     if os.getcwd() not in sys.path:  # `--policy mymodule:attr` from the working directory
         sys.path.append(os.getcwd())
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
@@ -135,7 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _sigterm_interrupts():
             plan = _plan(args)
             result = run_benchmark(plan, args.out, Execution(args.executor, args.workers, args.ray_address),
-                                   progress=not args.no_progress, plots=not args.no_plots)
+                                   progress=not args.no_progress, plots=not args.no_plots,
+                                   ceiling=args.ceiling)
     except (ValueError, TypeError, ImportError, FileNotFoundError, OutputBusy, ExecutorUnavailable) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

@@ -191,7 +191,7 @@ class Plan:
         if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
             raise ValueError(f"chunk_cells must be a positive integer, got {chunk_cells!r}")
         configs = _configs(grid, dynamics, env_kwargs)
-        specs = tuple(s.resolve(dynamics) for s in specs)
+        specs = tuple(s.resolve(configs) for s in specs)
         return cls(grid, specs, dynamics, configs, episodes_per_cell, seed, chunk_cells,
                    dict(env_kwargs or {}))
 

@@ -16,7 +16,8 @@ import numpy as np
 
 from .grid import Grid
 
-__all__ = ["rate_maps", "plot_success_maps", "plot_difference_maps", "warm_up"]
+__all__ = ["outline_segments", "plot_difference_maps", "plot_gap_map", "plot_success_maps", "rate_maps",
+           "warm_up"]
 
 logger = logging.getLogger(__name__)
 
@@ -77,8 +78,38 @@ def _ticks(lo: float, hi: float) -> list[float]:
             if lo <= t <= hi]
 
 
+def outline_segments(mask: np.ndarray, grid: Grid) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Cell borders around the True cells of one (p_z0, p_x0) slice, in (p_x0, p_z0) coordinates.
+
+    Each returned segment separates a True cell from a False cell or from the grid's edge.
+    """
+    x0, x1, z0, z1 = _extent(grid)
+    nz, nx = mask.shape
+    dx, dz = (x1 - x0) / nx, (z1 - z0) / nz
+    padded = np.pad(np.asarray(mask, dtype=bool), 1)
+    segments = []
+    for i, j in zip(*np.nonzero(mask)):
+        left, bottom = x0 + j * dx, z0 + i * dz
+        corners = {(0, -1): ((left, bottom), (left, bottom + dz)),
+                   (0, 1): ((left + dx, bottom), (left + dx, bottom + dz)),
+                   (-1, 0): ((left, bottom), (left + dx, bottom)),
+                   (1, 0): ((left, bottom + dz), (left + dx, bottom + dz))}
+        for (di, dj), seg in corners.items():
+            if not padded[i + 1 + di, j + 1 + dj]:
+                segments.append(seg)
+    return segments
+
+
+def _draw_outline(ax: Any, mask: np.ndarray | None, grid: Grid) -> None:
+    if mask is None or not mask.any():
+        return
+    from matplotlib.collections import LineCollection
+
+    ax.add_collection(LineCollection(outline_segments(mask, grid), colors="#ff3030", linewidths=1.4))
+
+
 def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, title: str,
-            cmap: str, vmin: float, vmax: float, cbar_label: str) -> Path:
+            cmap: str, vmin: float, vmax: float, cbar_label: str, outline: np.ndarray | None = None) -> Path:
     # pyplot-free (no global figure state, cheaper to import); fixed margins in inches
     # and tick marks on the outer panels only: constrained layout, shared axes and
     # ticks on every panel would double the drawing time.
@@ -100,6 +131,7 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
                                (bottom + (n_rows - 1 - i) * (ph + hgap)) / height, pw / width, ph / height))
             image = ax.imshow(m[i], origin="lower", extent=extent, aspect="auto",
                               cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
+            _draw_outline(ax, None if outline is None else outline[i], grid)
             mean = np.nanmean(m[i]) if np.isfinite(m[i]).any() else float("nan")
             label = f"{mean:+.0%}" if vmin < 0 else f"{mean:.0%}"
             ax.text(0.5, 1.03, f"{name}, v_bz = {v_bz:g} m/s ({label})", transform=ax.transAxes,
@@ -122,8 +154,11 @@ def _panels(grid: Grid, maps: Sequence[tuple[str, np.ndarray]], path: Path, titl
 
 
 def plot_success_maps(maps: dict[tuple[str, str], np.ndarray], grid: Grid, controllers: Sequence[str],
-                      dynamics: str, path: str | Path) -> Path:
+                      dynamics: str, path: str | Path, outline: np.ndarray | None = None) -> Path:
     """Success-rate panels of ``controllers`` on plant ``dynamics`` side by side.
+
+    With ``outline`` (a boolean array of ``grid.shape``: the eq15 ceiling's catchable cells)
+    those cells are outlined in red in every panel.
 
     Parameters
     ----------
@@ -143,8 +178,35 @@ def plot_success_maps(maps: dict[tuple[str, str], np.ndarray], grid: Grid, contr
     panels = [(c, maps[(c, dynamics)]) for c in controllers if (c, dynamics) in maps]
     if not panels:
         raise ValueError(f"no success maps for plant {dynamics!r} and controllers {list(controllers)}")
-    return _panels(grid, panels, Path(path), f"Success rate ({dynamics} plant)", "viridis",
-                   0.0, 1.0, "success rate")
+    title = f"Success rate ({dynamics} plant)"
+    if outline is not None:
+        title += "; red: catchable within eq. 15"
+    return _panels(grid, panels, Path(path), title, "viridis", 0.0, 1.0, "success rate", outline)
+
+
+def plot_gap_map(gap: np.ndarray, catchable: np.ndarray, grid: Grid, dynamics: str, path: str | Path) -> Path:
+    """Per v_bz slice, the eq15-catchable cells no controller caught within eq. 15.
+
+    Parameters
+    ----------
+    gap, catchable : ndarray of bool, shape ``grid.shape``
+        :func:`.vs_ceiling.gap_cells` and the eq15 ceiling's catchable cells.
+    grid : Grid
+    dynamics : str
+    path : str or Path
+
+    Returns
+    -------
+    Path
+        The PNG: 1 (dark) on a gap cell, 0 on a catchable cell some controller caught, blank
+        where the ceiling says uncatchable; the catchable cells outlined.
+    """
+    if gap.shape != grid.shape or catchable.shape != grid.shape or (gap & ~catchable).any():
+        raise ValueError("gap and catchable must be boolean arrays of the grid's shape, gap within catchable")
+    panel = np.where(catchable, gap.astype(float), np.nan)
+    return _panels(grid, [("uncaught", panel)], Path(path),
+                   f"Catchable within eq. 15, caught by no controller ({dynamics} plant)", "Reds",
+                   0.0, 1.0, "1: no controller caught it", catchable)
 
 
 def plot_difference_maps(maps: dict[tuple[str, str], np.ndarray], grid: Grid, controllers: Sequence[str],

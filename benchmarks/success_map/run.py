@@ -4,6 +4,9 @@ Outputs in ``out``: ``episodes.csv`` (one row per episode), ``summary.json``, ``
 ``success_map_<plant>.png``, ``success_diff_<plant>.png`` and ``cells/`` (the resume
 store, :mod:`.store`: rerunning the same plan skips finished cells; any change of
 controller code, plant, env config, grid cell or seeds gives new keys and reruns them).
+With ``ceiling=True`` also ``ceiling.csv`` (and its store ``ceiling_cells/``),
+``success_gap_<plant>.png``, the ceiling's catchable cells outlined in the maps and the
+ceiling columns in the summary (:mod:`.vs_ceiling`).
 """
 
 from __future__ import annotations
@@ -23,9 +26,17 @@ from ..files import atomic_write, csv_text
 from .chunks import CSV_COLUMNS, Chunk, Rows
 from .executors import LocalPool, check_executor, run_chunks
 from .plan import Plan
-from .plots import plot_difference_maps, plot_success_maps, rate_maps
+from .plots import plot_difference_maps, plot_gap_map, plot_success_maps, rate_maps
 from .store import OutputLock, ResultStore, check_out, clear_stale, mark_stale
 from .summary import format_table, json_default, summarize, versions
+from .vs_ceiling import (
+    attach_ceiling,
+    ceiling_masks,
+    ceiling_summary,
+    clean_catch_maps,
+    compute_plan_ceiling,
+    gap_cells,
+)
 
 __all__ = ["BenchmarkResult", "Execution", "run_benchmark"]
 
@@ -80,7 +91,7 @@ class BenchmarkResult:
 
 def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = None, *, progress: bool = True,
                   plots: bool = True, on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
-                  ) -> BenchmarkResult:
+                  ceiling: bool = False) -> BenchmarkResult:
     """Run (or resume) ``plan`` and write its outputs to ``out``.
 
     Parameters
@@ -95,6 +106,9 @@ def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = Non
         Write the PNG heatmaps.
     on_chunk_done : callable, optional
         Called with (chunk, rows) after each chunk is stored.
+    ceiling : bool
+        Also compute the ceiling (rule sets eq15 and free) for the plan's grid, plants,
+        seed and env config and join it on the cell (:mod:`.vs_ceiling`).
 
     Raises
     ------
@@ -123,7 +137,7 @@ def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = Non
             pool = LocalPool(workers, [first], plots=plots)
         try:
             return _MapRun(plan, out, store, execution, workers, pool, progress, plots, on_chunk_done,
-                           t_start).run()
+                           t_start, ceiling).run()
         finally:
             if pool is not None:
                 pool.close()
@@ -143,6 +157,7 @@ class _MapRun:
     plots: bool
     on_chunk_done: Callable[[Chunk, Rows], None] | None
     t_start: float
+    ceiling: bool = False
 
     def run(self) -> BenchmarkResult:
         plan, episodes = self.plan, set(range(self.plan.episodes_per_cell))
@@ -158,23 +173,36 @@ class _MapRun:
         stats["chunks_run"] = run_chunks(chunks, self.store, ex.executor, self.workers, ex.ray_address,
                                          self.progress, self.on_chunk_done, self.pool)
         stats["execute_s"] = round(time.perf_counter() - t_exec, 3)
+        ceiling = None
+        if self.ceiling:
+            t_ceiling = time.perf_counter()
+            ceiling = compute_plan_ceiling(plan, self.out, self.workers if self.execution.executor == "local"
+                                           else None, self.progress)
+            stats["ceiling_s"] = round(time.perf_counter() - t_ceiling, 3)
         rows = _collect_rows(plan, self.store.load())
-        summary, files = self.write_outputs(rows, stats)
+        summary, files = self.write_outputs(rows, stats, ceiling)
         return BenchmarkResult(rows, summary, files, stats["chunks_run"], stats["cells_reused"],
                                stats["episodes_reused"])
 
-    def write_outputs(self, rows: Rows, stats: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Path]]:
+    def write_outputs(self, rows: Rows, stats: dict[str, Any], ceiling: Rows | None = None,
+                      ) -> tuple[dict[str, Any], dict[str, Path]]:
         """The tables and maps, each file atomically; the STALE marker goes after the last."""
         plan, out = self.plan, self.out
         files: dict[str, Path] = {"episodes": out / "episodes.csv", "summary": out / "summary.json",
                                   "table": out / "summary.txt"}
+        masks = None if ceiling is None else ceiling_masks(ceiling, plan.grid)
         # The heatmaps are drawn in the (warm, otherwise idle) worker processes, if any,
         # while this process writes the tables.
-        figures = _start_figures(rows, plan, out, self.pool) if self.plots else []
+        figures = _start_figures(rows, plan, out, self.pool, masks) if self.plots else []
         atomic_write(files["episodes"], csv_text(CSV_COLUMNS, rows))
         results = summarize(rows, plan.grid, plan.labels, plan.dynamics)
+        extra: dict[str, Any] = {}
+        if ceiling is not None:
+            files["ceiling"] = out / "ceiling.csv"
+            results = attach_ceiling(results, rows, ceiling)
+            extra["ceiling"] = ceiling_summary(ceiling, masks, _gaps(rows, plan, masks))
         atomic_write(files["table"], format_table(results) + "\n")
-        summary = {"benchmark": "ballcatch success map", **plan.to_dict(), "results": results,
+        summary = {"benchmark": "ballcatch success map", **plan.to_dict(), "results": results, **extra,
                    "run": {"executor": self.execution.executor, "workers": self.workers,
                            "chunk_cells": plan.chunk_cells, **stats},
                    "versions": versions()}
@@ -205,14 +233,28 @@ def _collect_rows(plan: Plan, stored: dict[str, Rows]) -> Rows:
 Figure = tuple[str, Callable[[], "Path | None"], "Future | None"]
 
 
-def _start_figures(rows: Rows, plan: Plan, out: Path, pool: LocalPool | None) -> list[Figure]:
+def _gaps(rows: Rows, plan: Plan, masks: dict[tuple[str, str], Any]) -> dict[str, Any]:
+    """Per plant, the eq15-catchable cells no controller caught within eq. 15."""
+    clean = clean_catch_maps(rows, plan.grid)
+    return {d: gap_cells(masks[(d, "eq15")], clean, plan.labels, d) for d in plan.dynamics}
+
+
+def _start_figures(rows: Rows, plan: Plan, out: Path, pool: LocalPool | None,
+                   masks: dict[tuple[str, str], Any] | None = None) -> list[Figure]:
     """The heatmaps per plant, as (name, draw here, future of the pool drawing it or None)."""
     maps = rate_maps(rows, plan.grid)
+    gaps = None if masks is None else _gaps(rows, plan, masks)
     jobs = []
     for d in plan.dynamics:
-        for name, fn, path in ((f"map_{d}", plot_success_maps, out / f"success_map_{d}.png"),
-                               (f"diff_{d}", plot_difference_maps, out / f"success_diff_{d}.png")):
-            args = (maps, plan.grid, plan.labels, d, path)
+        outline = None if masks is None else masks[(d, "eq15")]
+        figures = [(f"map_{d}", plot_success_maps, (maps, plan.grid, plan.labels, d,
+                                                     out / f"success_map_{d}.png", outline)),
+                   (f"diff_{d}", plot_difference_maps, (maps, plan.grid, plan.labels, d,
+                                                        out / f"success_diff_{d}.png"))]
+        if gaps is not None:
+            figures.append((f"gap_{d}", plot_gap_map, (gaps[d], outline, plan.grid, d,
+                                                       out / f"success_gap_{d}.png")))
+        for name, fn, args in figures:
             future = None
             if pool is not None:
                 try:

@@ -2,9 +2,8 @@
 
 A controller spec is one of
 
-- a builtin name, a key of :data:`BUILTINS`: ``"mpc"`` (``controllers.MPCController(model)``),
-  ``"lqr"`` (``controllers.LQRController(model)``), ``"ppo"`` (the shipped agent of the plant:
-  ``controllers.PPOPolicy.load("default")`` on the linear plant, ``"nonlinear"`` on the other);
+- a builtin name, a key of :data:`BUILTINS` (:mod:`.builtins`): ``"mpc"``, ``"lqr"``,
+  ``"intercept"``, ``"ppo"``, ``"ppo-free"``, ``"ppo-eq15"``;
 - ``"module:attr"``: a plug-in; ``attr`` is an object with ``predict``, a zero-argument
   callable returning one, or a callable taking the env's model (``env.unwrapped.model``);
 - a stable-baselines3 PPO agent: a ``.zip`` or an rl-baselines3-zoo run directory. Its
@@ -32,10 +31,14 @@ import logging
 import os
 import re
 import sys
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from ballcatch_env import BallCatchConfig
+
+from .builtins import BUILTINS, DEFAULT_CONTROLLERS, Builtin, import_attr, package_dir
 
 __all__ = ["BUILTINS", "DEFAULT_CONTROLLERS", "Builtin", "ControllerSpec", "parse_spec",
            "single_thread_torch"]
@@ -48,87 +51,7 @@ RL_ZOO_ENV_NAME = "BallCatch-v0"
 _NORM_SUFFIX = "_vecnormalize.pkl"
 
 
-# ------------------------------------------------------------------ builtins
-def _import_attr(module: str, attr: str, what: str) -> Any:
-    try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ImportError(f"{what} needs {module}.{attr}, which is not available yet ({exc}); "
-                          "choose other controllers, e.g. --controllers lqr") from exc
-
-
-def _ppo_agent(dynamics: str) -> str:
-    return "default" if dynamics == "linear" else "nonlinear"
-
-
-def _build_mpc(model: Any, dynamics: str) -> Any:
-    return _import_attr("controllers", "MPCController", "the mpc controller")(model)
-
-
-def _build_lqr(model: Any, dynamics: str) -> Any:
-    return _import_attr("controllers", "LQRController", "the lqr controller")(model)
-
-
-def _build_ppo(model: Any, dynamics: str) -> Any:
-    return _import_attr("controllers", "PPOPolicy", "the ppo controller").load(_ppo_agent(dynamics))
-
-
-def _ppo_files(dynamics: str) -> list[Path]:
-    return [_agents_dir() / f"{_ppo_agent(dynamics)}.zip"]
-
-
-@dataclass(frozen=True)
-class Builtin:
-    """A builtin controller name.
-
-    Attributes
-    ----------
-    name : str
-    modules : tuple of str
-        Modules it imports; checked up front without importing them.
-    build : callable
-        ``build(model, dynamics)`` -> an object with ``predict`` (a module-level function).
-    files : callable, optional
-        ``files(dynamics)`` -> files it needs per plant (e.g. a shipped agent), checked up front.
-    default : bool
-        Part of the default controller set.
-    """
-
-    name: str
-    modules: tuple[str, ...]
-    build: Callable[[Any, str], Any]
-    files: Callable[[str], list[Path]] | None = None
-    default: bool = True
-
-
-BUILTINS: dict[str, Builtin] = {b.name: b for b in (
-    Builtin("mpc", ("controllers", "scipy", "clarabel"), _build_mpc),
-    Builtin("lqr", ("controllers", "scipy"), _build_lqr),
-    Builtin("ppo", ("controllers", "stable_baselines3", "torch"), _build_ppo, files=_ppo_files),
-)}
-DEFAULT_CONTROLLERS = tuple(name for name, b in BUILTINS.items() if b.default)
-
-
 # ------------------------------------------------------------------ locating code without importing it
-def _package_dir(name: str) -> Path:
-    """Directory of package ``name``, found without importing it (a plain path if missing)."""
-    module = sys.modules.get(name)
-    if module is not None and getattr(module, "__file__", None):
-        return Path(module.__file__).parent
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError):
-        spec = None
-    locations = list(spec.submodule_search_locations or []) if spec is not None else []
-    return Path(locations[0]) if locations else Path(name)
-
-
-def _agents_dir() -> Path:
-    """``controllers.ppo.AGENTS_DIR``, without importing ``controllers`` if it is not loaded yet."""
-    ppo = sys.modules.get("controllers.ppo")
-    return Path(ppo.AGENTS_DIR) if ppo is not None else _package_dir("controllers") / "agents"
-
-
 def _find_module(module: str, what: str) -> None:
     try:
         found = importlib.util.find_spec(module) is not None
@@ -151,7 +74,7 @@ def _code_hash(extra: list[Path]) -> str:
     agents), plus the ``extra`` files."""
     h = hashlib.sha256()
     for pkg in ("ballcatch_env", "controllers"):
-        root = _package_dir(pkg)
+        root = package_dir(pkg)
         _hash_files(h, [p for p in root.rglob("*") if p.suffix in (".py", ".zip", ".pkl", ".json")
                         and "__pycache__" not in p.parts])
     _hash_files(h, extra)
@@ -186,9 +109,12 @@ class ControllerSpec:
     stats: str | None = None
     fingerprint: str | None = None
 
-    def resolve(self, dynamics: tuple[str, ...] = ("linear",)) -> ControllerSpec:
-        """Check now, in this process, that the controller can be built for ``dynamics``;
+    def resolve(self, plants: Sequence[str | BallCatchConfig] = ("linear",)) -> ControllerSpec:
+        """Check now, in this process, that the controller can be built for ``plants``;
         returns the spec with its :attr:`fingerprint`.
+
+        ``plants`` are plant names (a default config of each) or the run's env configs
+        (what the ``ppo`` builtin's choice of agent depends on).
 
         Raises
         ------
@@ -207,11 +133,13 @@ class ControllerSpec:
             # here, in the main process, for nothing: the workers build them.
             for module in builtin.modules:
                 _find_module(module, f"the {self.text} controller")
-            for d in dynamics:
-                for path in builtin.files(d) if builtin.files else []:
+            for config in _configs(plants):
+                for path in builtin.files(config) if builtin.files else []:
                     if not path.is_file():
-                        raise ImportError(f"the {self.text} controller needs {path.name}, which is missing "
-                                          f"({path}); choose other controllers, e.g. --controllers mpc,lqr")
+                        raise ImportError(
+                            f"the {self.text} controller needs {path.name} on the {config.dynamics} plant "
+                            f"(constraint_mode={config.constraint_mode!r}), which is missing ({path}); "
+                            "choose other controllers, e.g. --controllers mpc,lqr")
         elif self.kind == "plugin":
             obj = _resolve_plugin_attr(self.text)
             if not (callable(obj) or hasattr(obj, "predict")):
@@ -226,22 +154,31 @@ class ControllerSpec:
                     raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
         return dataclasses.replace(self, fingerprint=_code_hash(extra))
 
-    def build(self, model: Any, dynamics: str) -> Any:
-        """The controller for a plant with model ``model`` (``env.unwrapped.model``).
+    def build(self, model: Any, plant: str | BallCatchConfig) -> Any:
+        """The controller for a plant with model ``model`` (``env.unwrapped.model``);
+        ``plant`` is the run's env config of that plant, or a plant name (its default config).
 
         Returns anything with ``predict(obs, state=None, episode_start=None, deterministic=True)``.
         If torch is imported by then, its intra-op threads are set to one
         (:func:`single_thread_torch`): batches here are tens of states, and every core
         already runs a benchmark worker (extra threads made PPO 30x slower under load).
         """
+        (config,) = _configs([plant])
         if self.kind == "builtin":
-            policy = BUILTINS[self.text].build(model, dynamics)
+            policy = BUILTINS[self.text].build(model, config)
         elif self.kind == "plugin":
             policy = _plugin_from_attr(_resolve_plugin_attr(self.text), model, self.text)
         else:
-            policy = _load_agent(Path(self.agent), None if self.stats is None else Path(self.stats), dynamics)
+            policy = _load_agent(Path(self.agent), None if self.stats is None else Path(self.stats),
+                                 config.dynamics)
         single_thread_torch()
         return policy
+
+
+def _configs(plants: Sequence[str | BallCatchConfig]) -> list[BallCatchConfig]:
+    if isinstance(plants, (str, BallCatchConfig)):
+        raise TypeError(f"plants must be a sequence of plant names or configs, got {plants!r}")
+    return [p if isinstance(p, BallCatchConfig) else BallCatchConfig(dynamics=p) for p in plants]
 
 
 def parse_spec(spec: Any, normalize: bool = True) -> ControllerSpec:
@@ -300,7 +237,7 @@ def find_agent_files(path: Path, normalize: bool = True) -> tuple[Path, Path | N
 
 
 def _load_agent(agent: Path, stats: Path | None, dynamics: str) -> Any:
-    ppo_policy = _import_attr("controllers", "PPOPolicy", "loading a PPO agent")
+    ppo_policy = import_attr("controllers", "PPOPolicy", "loading a PPO agent")
     if stats is not None and stats == agent.with_name(agent.stem + _NORM_SUFFIX):
         return ppo_policy.load(agent)  # ballcatch-train's layout: PPOPolicy finds it
     import pickle

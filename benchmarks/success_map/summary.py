@@ -16,7 +16,8 @@ import numpy as np
 
 from .grid import Grid
 
-__all__ = ["SUMMARY_FIELDS", "TABLE_COLUMNS", "format_table", "json_default", "summarize", "versions"]
+__all__ = ["CEILING_COLUMNS", "SUMMARY_FIELDS", "TABLE_COLUMNS", "format_table", "json_default", "summarize",
+           "versions"]
 
 Rows = list[dict[str, Any]]
 _VERSION_PACKAGES = ("ballcatch", "numpy", "scipy", "gymnasium", "clarabel", "daqp", "torch",
@@ -99,14 +100,34 @@ TABLE_COLUMNS: tuple[tuple[str, str, Callable[[Any], str]], ...] = (
 )
 
 
+def _versus(rule: str) -> Callable[[Any], str]:
+    def fmt(c: dict[str, Any] | None) -> str:
+        if c is None:
+            return "-"
+        v = c[rule]
+        share = "" if v["share"] is None else f" ({100 * v['share']:.1f}%)"
+        return f"{v['caught']}/{v['catchable']}{share}"
+    return fmt
+
+
+#: Columns added to the text table when the records carry the ceiling (``--ceiling``).
+CEILING_COLUMNS: tuple[tuple[str, str, Callable[[Any], str]], ...] = (
+    ("eq.15/ceiling", "ceiling", _versus("eq15")), ("all/free ceiling", "ceiling", _versus("free")),
+    ("impossible", "ceiling", lambda c: "-" if c is None else str(c["caught_where_impossible"])),
+)
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     """Fixed-width text table of :func:`summarize`'s records.
 
     ``in eq.15`` is the rate of catches in episodes that never broke the paper's state
-    constraints (tilt, horizontal speed).
+    constraints (tilt, horizontal speed). Records with a ``ceiling`` (:mod:`.vs_ceiling`)
+    add :data:`CEILING_COLUMNS`: cells caught within eq. 15 / catchable under eq15, cells
+    caught at all / catchable under free, and cells caught where the ceiling says impossible.
     """
-    head = [h for h, _, _ in TABLE_COLUMNS]
-    lines = [[fmt(r[key]) for _, key, fmt in TABLE_COLUMNS] for r in results]
+    columns = TABLE_COLUMNS + (CEILING_COLUMNS if any("ceiling" in r for r in results) else ())
+    head = [h for h, _, _ in columns]
+    lines = [[fmt(r.get(key)) for _, key, fmt in columns] for r in results]
     widths = [max(len(h), *(len(x[i]) for x in lines)) if lines else len(h) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" if i < 2 else f"{{:>{w}}}" for i, w in enumerate(widths))
     return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))]

@@ -78,7 +78,7 @@ class ControllerCache:
         key = (spec, dynamics, config)
         if key not in self._built:
             self._adopt_sets()
-            self._built[key] = spec.build(model, dynamics)
+            self._built[key] = spec.build(model, config)
         return self._built[key]
 
     def warm(self, jobs: list[tuple[ControllerSpec, str, BallCatchConfig]]) -> dict[str, Any]:

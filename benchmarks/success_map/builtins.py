@@ -1,0 +1,161 @@
+"""The builtin controller names of the success map: one :class:`Builtin` entry each.
+
+=============  ===========================================================================
+name           controller
+=============  ===========================================================================
+``mpc``        ``controllers.MPCController(model)``, the paper's linear MPC
+``lqr``        ``controllers.LQRController(model)``, clipped LQR
+``intercept``  ``controllers.InterceptMPC(model)``, plans the catch (both plants)
+``ppo-free``   the shipped PPO agent trained without eq. 15: ``"default"`` on the linear
+               plant, ``"nonlinear"`` on the other
+``ppo-eq15``   the shipped PPO agent trained under eq. 15: ``"linear-eq15"``,
+               ``"nonlinear-eq15"``
+``ppo``        ``ppo-eq15``'s agent when the run's env has ``constraint_mode != "count"``
+               (eq. 15 is enforced or penalized), ``ppo-free``'s otherwise
+=============  ===========================================================================
+
+A builtin's ``build`` and ``files`` receive the plant's :class:`ballcatch_env.BallCatchConfig`
+(``config.dynamics``, ``config.constraint_mode``, ...); :func:`ppo_agent_name` is the
+choice of agent, a pure function of the name and that config.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ballcatch_env import BallCatchConfig
+
+__all__ = ["BUILTINS", "DEFAULT_CONTROLLERS", "PPO_AGENTS", "Builtin", "agents_dir", "ppo_agent_files",
+           "ppo_agent_name"]
+
+#: Agent name per PPO builtin and plant (``controllers/agents/<name>.zip``).
+PPO_AGENTS: dict[str, dict[str, str]] = {
+    "ppo-free": {"linear": "default", "nonlinear": "nonlinear"},
+    "ppo-eq15": {"linear": "linear-eq15", "nonlinear": "nonlinear-eq15"},
+}
+_NORM_SUFFIX = "_vecnormalize.pkl"
+
+
+def import_attr(module: str, attr: str, what: str) -> Any:
+    """``module.attr``, or an ImportError saying which controller needs it."""
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ImportError(f"{what} needs {module}.{attr}, which is not available yet ({exc}); "
+                          "choose other controllers, e.g. --controllers lqr") from exc
+
+
+def package_dir(name: str) -> Path:
+    """Directory of package ``name``, found without importing it (a plain path if missing)."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__file__", None):
+        return Path(module.__file__).parent
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    return Path(locations[0]) if locations else Path(name)
+
+
+def agents_dir() -> Path:
+    """``controllers.ppo.AGENTS_DIR``, without importing ``controllers`` if it is not loaded yet."""
+    ppo = sys.modules.get("controllers.ppo")
+    return Path(ppo.AGENTS_DIR) if ppo is not None else package_dir("controllers") / "agents"
+
+
+def ppo_agent_name(name: str, config: BallCatchConfig) -> str:
+    """The shipped agent the PPO builtin ``name`` runs on the plant and rules of ``config``.
+
+    Parameters
+    ----------
+    name : {"ppo", "ppo-free", "ppo-eq15"}
+    config : BallCatchConfig
+        The run's env config of that plant.
+
+    Raises
+    ------
+    ValueError
+        On another name.
+    """
+    if name == "ppo":
+        name = "ppo-free" if config.constraint_mode == "count" else "ppo-eq15"
+    if name not in PPO_AGENTS:
+        raise ValueError(f"unknown PPO controller {name!r}; use ppo, {', '.join(PPO_AGENTS)}")
+    return PPO_AGENTS[name][config.dynamics]
+
+
+def ppo_agent_files(name: str, config: BallCatchConfig) -> list[Path]:
+    """The agent's zip and its VecNormalize statistics (they need not exist)."""
+    agent = ppo_agent_name(name, config)
+    return [agents_dir() / f"{agent}.zip", agents_dir() / f"{agent}{_NORM_SUFFIX}"]
+
+
+def _load_ppo(name: str, config: BallCatchConfig) -> Any:
+    ppo_policy = import_attr("controllers", "PPOPolicy", f"the {name} controller")
+    agent = ppo_agent_name(name, config)
+    shipped = getattr(sys.modules.get("controllers.ppo"), "SHIPPED_AGENTS", {})
+    # A name PPOPolicy knows loads by name; the others (the eq15 agents, until PPOPolicy
+    # lists them) by their path in the agents directory, the same files.
+    return ppo_policy.load(agent if agent in shipped else agents_dir() / f"{agent}.zip")
+
+
+def _ppo_builtin(name: str) -> Builtin:
+    return Builtin(name, ("controllers", "stable_baselines3", "torch"),
+                   lambda model, config: _load_ppo(name, config),
+                   files=lambda config: ppo_agent_files(name, config), default=name == "ppo")
+
+
+@dataclass(frozen=True)
+class Builtin:
+    """A builtin controller name.
+
+    Attributes
+    ----------
+    name : str
+    modules : tuple of str
+        Modules it imports; checked up front without importing them.
+    build : callable
+        ``build(model, config)`` -> an object with ``predict``; ``config`` is the plant's
+        BallCatchConfig. It must pickle by reference or be rebuilt in each worker: workers
+        look it up in :data:`BUILTINS` by name.
+    files : callable, optional
+        ``files(config)`` -> files it needs on that plant (e.g. a shipped agent), checked up front.
+    default : bool
+        Part of the default controller set.
+    """
+
+    name: str
+    modules: tuple[str, ...]
+    build: Callable[[Any, BallCatchConfig], Any]
+    files: Callable[[BallCatchConfig], list[Path]] | None = None
+    default: bool = True
+
+
+def _build_mpc(model: Any, config: BallCatchConfig) -> Any:
+    return import_attr("controllers", "MPCController", "the mpc controller")(model)
+
+
+def _build_lqr(model: Any, config: BallCatchConfig) -> Any:
+    return import_attr("controllers", "LQRController", "the lqr controller")(model)
+
+
+def _build_intercept(model: Any, config: BallCatchConfig) -> Any:
+    return import_attr("controllers", "InterceptMPC", "the intercept controller")(model)
+
+
+BUILTINS: dict[str, Builtin] = {b.name: b for b in (
+    Builtin("mpc", ("controllers", "scipy", "clarabel"), _build_mpc),
+    Builtin("lqr", ("controllers", "scipy"), _build_lqr),
+    _ppo_builtin("ppo"),
+    Builtin("intercept", ("controllers", "scipy", "clarabel"), _build_intercept, default=False),
+    _ppo_builtin("ppo-free"),
+    _ppo_builtin("ppo-eq15"),
+)}
+DEFAULT_CONTROLLERS = tuple(name for name, b in BUILTINS.items() if b.default)
