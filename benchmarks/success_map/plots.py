@@ -180,7 +180,7 @@ def plot_success_maps(maps: dict[tuple[str, str], np.ndarray], grid: Grid, contr
         raise ValueError(f"no success maps for plant {dynamics!r} and controllers {list(controllers)}")
     title = f"Success rate ({dynamics} plant)"
     if outline is not None:
-        title += "; red: catchable within eq. 15"
+        title += " (red: eq. 15 ceiling)"
     return _panels(grid, panels, Path(path), title, "viridis", 0.0, 1.0, "success rate", outline)
 
 
@@ -198,15 +198,15 @@ def plot_gap_map(gap: np.ndarray, catchable: np.ndarray, grid: Grid, dynamics: s
     Returns
     -------
     Path
-        The PNG: 1 (dark) on a gap cell, 0 on a catchable cell some controller caught, blank
-        where the ceiling says uncatchable; the catchable cells outlined.
+        The PNG: 1 (red) on a gap cell, 0 (green) on a catchable cell some controller caught,
+        blank where the ceiling says uncatchable; the catchable cells outlined.
     """
     if gap.shape != grid.shape or catchable.shape != grid.shape or (gap & ~catchable).any():
         raise ValueError("gap and catchable must be boolean arrays of the grid's shape, gap within catchable")
     panel = np.where(catchable, gap.astype(float), np.nan)
     return _panels(grid, [("uncaught", panel)], Path(path),
-                   f"Catchable within eq. 15, caught by no controller ({dynamics} plant)", "Reds",
-                   0.0, 1.0, "1: no controller caught it", catchable)
+                   f"Gap to the eq. 15 ceiling ({dynamics} plant)", "RdYlGn_r", 0.0, 1.0,
+                   "catchable cells: 1 caught by no controller, 0 by some", catchable)
 
 
 def plot_difference_maps(maps: dict[tuple[str, str], np.ndarray], grid: Grid, controllers: Sequence[str],
