@@ -99,11 +99,7 @@ def ppo_agent_files(name: str, config: BallCatchConfig) -> list[Path]:
 
 def _load_ppo(name: str, config: BallCatchConfig) -> Any:
     ppo_policy = import_attr("controllers", "PPOPolicy", f"the {name} controller")
-    agent = ppo_agent_name(name, config)
-    shipped = getattr(sys.modules.get("controllers.ppo"), "SHIPPED_AGENTS", {})
-    # A name PPOPolicy knows loads by name; the others (the eq15 agents, until PPOPolicy
-    # lists them) by their path in the agents directory, the same files.
-    return ppo_policy.load(agent if agent in shipped else agents_dir() / f"{agent}.zip")
+    return ppo_policy.load(ppo_agent_name(name, config))  # a name controllers.ppo ships
 
 
 def _ppo_builtin(name: str) -> Builtin:

@@ -71,6 +71,5 @@ def test_ppo_builtins_load_their_agent(todays_agents, monkeypatch):
         for dynamics in ("linear", "nonlinear"):
             config = BallCatchConfig(dynamics=dynamics, constraint_mode=mode)
             BUILTINS[name].build(None, config)
-    # today's agents by their shipped names, the eq15 ones by their path in the agents directory
-    eq15 = [todays_agents / "linear-eq15.zip", todays_agents / "nonlinear-eq15.zip"]
+    eq15 = ["linear-eq15", "nonlinear-eq15"]  # every agent by its shipped name
     assert loaded == ["default", "nonlinear", *eq15, "default", "nonlinear", *eq15]
