@@ -44,6 +44,9 @@ class TqdmCallback(BaseCallback):
 class SuccessEvalCallback(BaseCallback):
     """Evaluate the deterministic policy every ``eval_freq`` steps; keep the best agent in ``out``.
 
+    The best agent has the highest success rate, counting only catches within eq. 15 where
+    the env's ``constraint_mode`` is not ``"count"``; ties go to the higher mean return.
+
     Parameters
     ----------
     hp : dict
@@ -61,6 +64,10 @@ class SuccessEvalCallback(BaseCallback):
         self.dynamics = dynamics
         self.env_kwargs = env_kwargs(hp, dynamics)
         self.out = out
+        # Under eq. 15's rules (terminate, penalize) the best agent is the one that catches
+        # most while keeping them; under "count", the one that catches most.
+        ruled = self.env_kwargs.get("constraint_mode", "count") != "count"
+        self.select = "eq15_success_rate" if ruled else "success_rate"
         self.history: list[dict[str, float]] = []
         self.best: dict[str, float] | None = None
         self.next_eval = 0
@@ -78,10 +85,10 @@ class SuccessEvalCallback(BaseCallback):
         self.history.append(res)
         self.logger.record("eval/success_rate", res["success_rate"])
         self.logger.record("eval/mean_return", res["mean_return"])
-        logger.info("step %d: success %.3f, return %.3f", res["timesteps"], res["success_rate"],
-                    res["mean_return"])
-        key = (res["success_rate"], res["mean_return"])
-        if self.best is None or key > (self.best["success_rate"], self.best["mean_return"]):
+        logger.info("step %d: success %.3f (within eq. 15 %.3f), return %.3f", res["timesteps"],
+                    res["success_rate"], res["eq15_success_rate"], res["mean_return"])
+        key = (res[self.select], res["mean_return"])
+        if self.best is None or key > (self.best[self.select], self.best["mean_return"]):
             self.best = res
             self.model.save(self.out / "best_model.zip")
             if vecnorm is not None:
