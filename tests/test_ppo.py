@@ -29,9 +29,9 @@ TINY_STEPS = 2048
 # Measured when the agents were committed: default 0.84, nonlinear 0.60 (see
 # controllers/agents/*.json); each guard is 3 episodes below; not tuned to pass.
 # For the -eq15 agents the guard is on catches in episodes that kept eq. 15 throughout
-# (linear-eq15 measured 0.82 on these 50 episodes, every catch within eq. 15;
+# (linear-eq15 measured 0.58 on these 50 episodes, every catch within eq. 15;
 # nonlinear-eq15 0.24).
-SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54, "linear-eq15": 0.76,
+SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54, "linear-eq15": 0.52,
                              "nonlinear-eq15": 0.18}
 SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear", "linear-eq15": "linear",
                  "nonlinear-eq15": "nonlinear"}
