@@ -30,7 +30,7 @@ TINY_STEPS = 2048
 # controllers/agents/*.json); each guard is 3 episodes below; not tuned to pass.
 # For the -eq15 agents the guard is on catches in episodes that kept eq. 15 throughout
 # (linear-eq15 measured 0.58 on these 50 episodes, every catch within eq. 15;
-# nonlinear-eq15 0.24).
+# nonlinear-eq15 0.24, also every catch within eq. 15).
 SHIPPED_SUCCESS_THRESHOLD = {"default": 0.78, "nonlinear": 0.54, "linear-eq15": 0.52,
                              "nonlinear-eq15": 0.18}
 SHIPPED_PLANT = {"default": "linear", "nonlinear": "nonlinear", "linear-eq15": "linear",
