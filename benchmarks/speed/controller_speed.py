@@ -48,11 +48,30 @@ def stats(t: np.ndarray) -> tuple[float, float]:
     return float(np.median(t) * 1e6), float(np.percentile(t, 95) * 1e6)
 
 
+def intercept_rows(every: int) -> None:
+    """InterceptMPC per control step beside the bare Clarabel solves inside the same steps."""
+    from .intercept_speed import run
+
+    for dynamics in ("linear", "nonlinear"):
+        r = run("paper", every, "cheapest", dynamics)
+        print(f"\nInterceptMPC, {dynamics} plant, closed loops from every {every}th paper-grid cell "
+              f"({len(r['predict'])} steps)")
+        print(f"  {'':34s} {'median ms':>10s} {'p95 ms':>10s}")
+        for name, t in (("bare Clarabel solves in the step", r["solve"]),
+                        ("InterceptMPC predict", r["predict"])):
+            print(f"  {name:34s} {1e3 * np.median(t):10.2f} {1e3 * np.percentile(t, 95):10.2f}")
+        print(f"  goal: median <= 3 ms, p95 <= 10 ms; ratio predict / bare (median) "
+              f"{np.median(r['predict']) / np.median(r['solve']):.2f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--states", type=int, default=300)
     ap.add_argument("--horizons", default="8,20")
     ap.add_argument("--constraints", default="physical", choices=["physical", "paper"])
+    ap.add_argument("--intercept-every", type=int, default=5,
+                    help="InterceptMPC closed loops from every k-th paper-grid cell (0: skip; k "
+                         "coprime to 9 and 7, or the sample keeps one p_x0 or v_bz)")
     args = ap.parse_args(argv)
     model = linear_model(BallCatchConfig(constraints=args.constraints))
     lqr = LQRController(model)
@@ -90,6 +109,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  ratio MPC Clarabel / bare Clarabel  {r_c:.2f}  (goal <= 1.1)")
         print(f"  ratio MPC DAQP / bare DAQP          {r_d:.2f}  (goal <= 2)")
         print(f"  speed-up DAQP MPC over Clarabel MPC {med['MPC, Clarabel'] / med['MPC, DAQP']:.1f}x")
+    if args.intercept_every > 0:
+        intercept_rows(args.intercept_every)
     print("\nterminal set X_f (Gilbert-Tan, t from 0)")
     for preset in ("physical", "paper"):
         m = linear_model(BallCatchConfig(constraints=preset))

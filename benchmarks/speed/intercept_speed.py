@@ -22,9 +22,10 @@ from controllers import InterceptMPC
 from ..success_map.grid import parse_grid
 
 
-def run(grid: str, every: int, selection: str) -> dict[str, np.ndarray]:
-    env = BallCatchEnv(p_y0_range=(0.0, 0.0))
-    ctrl = InterceptMPC(env.model, selection=selection)
+def run(grid: str, every: int, selection: str, dynamics: str = "linear") -> dict[str, np.ndarray]:
+    """Closed loops of InterceptMPC from every ``every``-th cell: per-step predict and bare solve times."""
+    env = BallCatchEnv(p_y0_range=(0.0, 0.0), dynamics=dynamics)
+    ctrl = InterceptMPC(env.model, **({"selection": selection} if dynamics == "linear" else {}))
     rec: dict[str, list] = {"predict": [], "solve": [], "kind": [], "caught": [], "speed": []}
     for z, x, v in parse_grid(grid).cells[::every]:
         obs, _ = env.reset(seed=0, options={"p_z0": z, "p_x0": x, "v_bz": v})
