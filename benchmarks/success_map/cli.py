@@ -117,17 +117,24 @@ def _raise_interrupt(signum: int, frame: Any) -> None:
 
 @contextmanager
 def _sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt in the main thread (the same clean exit as Ctrl-C)."""
+    """SIGTERM raises KeyboardInterrupt in the main thread (the same clean exit as Ctrl-C).
+
+    Ctrl-C does too, even where the parent process left SIGINT ignored (a process
+    inherits an ignored SIGINT, and Python then keeps it ignored): a run started from such
+    a parent would not stop.
+    """
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

@@ -207,8 +207,8 @@ def test_ray_without_a_cluster_is_one_clear_line(tmp_path, capsys, monkeypatch):
 
 
 # ------------------------------------------------------------------ 3, 4. signals and dead parents
-def _start(tmp_path: Path, python: str, env: dict,
-           extra_env: dict | None = None) -> tuple[subprocess.Popen, Path]:
+def _start(tmp_path: Path, python: str, env: dict, extra_env: dict | None = None,
+           preexec_fn=None) -> tuple[subprocess.Popen, Path]:
     """The CLI in a new process group: 2 workers, a hanging plug-in; returns when both built it."""
     pids = tmp_path / "pids"
     pids.mkdir()
@@ -216,7 +216,7 @@ def _start(tmp_path: Path, python: str, env: dict,
     proc = subprocess.Popen([python, "-m", "benchmarks.success_map", "--grid", TINY, "--controllers", HANGING,
                              "--chunk-cells", "1", "--workers", "2", "--out", str(tmp_path / "out"),
                              "--no-progress"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True, preexec_fn=preexec_fn)
     deadline = time.monotonic() + 120
     while len(list(pids.iterdir())) < 2 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -257,9 +257,16 @@ def _gone_within(pids: list[int], seconds: float) -> bool:
     return not any(_alive(p) for p in pids)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_first_interrupt_stops_a_hung_run_at_once_with_one_message(tmp_path, python, subprocess_env, sig):
-    proc, pids = _start(tmp_path, python, subprocess_env)
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("sig,inherited", [(signal.SIGINT, None), (signal.SIGTERM, None),
+                                           (signal.SIGINT, _ignore_sigint)],
+                         ids=["SIGINT", "SIGTERM", "SIGINT-ignored-by-the-parent"])
+def test_first_interrupt_stops_a_hung_run_at_once_with_one_message(tmp_path, python, subprocess_env, sig,
+                                                                   inherited):
+    proc, pids = _start(tmp_path, python, subprocess_env, preexec_fn=inherited)
     children = _children(proc.pid)
     assert set(_worker_pids(pids)) < set(children)  # the worker, and the resource tracker
     t0 = time.monotonic()
