@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .config import BallCatchConfig
+from .model import linear_model
 
 __all__ = ["start_state", "initial_state", "draw_initial", "RuleParams", "rule_params",
            "segment_contact", "eq15_cost", "outside_failure_bound", "outcome",
@@ -57,12 +58,10 @@ class RuleParams(NamedTuple):
 
 
 def rule_params(config: BallCatchConfig) -> RuleParams:
-    """The :class:`RuleParams` of ``config`` (action map from the config's input box)."""
+    """The :class:`RuleParams` of ``config`` (the action map is the model's)."""
     c = config
-    u_max = (c.thrust_max, c.body_rate_max, c.body_rate_max)
-    u_min = (c.thrust_min, -c.body_rate_max, -c.body_rate_max)
-    off = [(hi + lo) / 2 for lo, hi in zip(u_min, u_max)]
-    scale = [(hi - lo) / 2 for lo, hi in zip(u_min, u_max)]
+    model = linear_model(c)  # the one action map: u = action_offset + action_scale * a
+    off, scale = model.action_offset.tolist(), model.action_scale.tolist()
     return RuleParams(
         dt=float(c.dt), gravity=float(c.gravity), catch_radius=float(c.catch_radius),
         catch_speed_max=math.inf if c.catch_speed_max is None else float(c.catch_speed_max),

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_step, segment_approach
+from ballcatch_env.rules import outside_failure_bound, rule_params
 
 from .program import CatchCost, CatchProgram, ProgramResult, check_rules, state_bounds
 from .types import Catchability
@@ -72,8 +73,8 @@ def first_contact(model: LinearModel, S: np.ndarray) -> Rollout:
     """The env's contact and failure tests along states ``S`` (8, k + 1), step by step."""
     c = model.config
     _, hit, s_hit = segment_approach(S[0:3, :-1], S[0:3, 1:], c.catch_radius)
-    limits = np.array([c.position_limit] * 3 + [c.velocity_limit] * 3 + [c.angle_limit] * 2)
-    out = np.any(np.abs(S[:, 1:]) > limits[:, None], axis=0)
+    p = rule_params(c)
+    out = np.array([outside_failure_bound(p, *x) for x in S[:, 1:].T.tolist()], dtype=bool)
     events = np.flatnonzero(hit | out)
     states = S.T.copy()
     if events.size == 0 or not hit[events[0]]:  # no contact, or a failure bound first
