@@ -19,6 +19,7 @@ import functools
 import hashlib
 import importlib.util
 import logging
+import math
 import os
 from pathlib import Path
 from types import SimpleNamespace
@@ -26,8 +27,18 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import dynamics, rules
-from .dynamics import transition
-from .rules import RuleParams, draw_initial, initial_state
+from .dynamics import (
+    TRIG_REDUCED_MAX,
+    contact_in_substep,
+    linear_plant,
+    plant_inputs,
+    rk4_substep,
+    sin_cos,
+    sin_cos_reduced,
+    transition,
+    with_outcome,
+)
+from .rules import RuleParams, draw_initial, initial_state, segment_closest
 
 __all__ = ["AVAILABLE", "loops", "step_batch", "reset_batch", "params_record", "FLOAT_ROWS",
            "BOOL_ROWS"]
@@ -35,10 +46,19 @@ __all__ = ["AVAILABLE", "loops", "step_batch", "reset_batch", "params_record", "
 logger = logging.getLogger(__name__)
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
-_JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.eq15_cost,
+_JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.segment_closest,
+            rules.contact_fraction, rules.eq15_cost,
             rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration,
-            dynamics.thrust_acceleration_sc, dynamics.sin_cos_small,
-            dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition)
+            dynamics.thrust_acceleration_sc, dynamics.sin_cos, dynamics.sin_cos_reduced,
+            dynamics.rk4_substep, dynamics.contact_in_substep, dynamics.plant_inputs,
+            dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition,
+            dynamics.with_outcome)
+# Inlined by numba into their callers, so that LLVM sees (and vectorizes) whole loops over
+# sub-envs; the others are compiled once each and called (inlining all took a minute).
+_INLINE = (rules.segment_contact, rules.segment_closest, rules.contact_fraction, rules.eq15_cost,
+           rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration_sc,
+           dynamics.sin_cos_reduced, dynamics.rk4_substep, dynamics.plant_inputs,
+           dynamics.linear_plant, dynamics.with_outcome)
 _FIELD_TYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_}
 _PARAM_DTYPE = np.dtype([(name, _FIELD_TYPES[getattr(t, "__forward_arg__", t)])
                          for name, t in RuleParams.__annotations__.items()])
@@ -64,33 +84,119 @@ def step_batch(p, x, a, live, steps, violations, max_steps, x_new, obs, fo, bo):
     ``violations``. Returns the index of the first live sub-env with a non-finite action
     (nothing is written then), or -1. Sub-envs that are not live are left untouched.
     Everything is sub-env-major, so each sub-env reads and writes a few contiguous rows.
-    (One loop body on purpose: split into an inlined per-sub-env function it ran 3x slower.)
+    The nonlinear plant runs in :func:`_nonlinear_chunk`: the same functions, reordered.
     """
     n = x.shape[0]
     for i in range(n):
         if live[i] and not (np.isfinite(a[i, 0]) and np.isfinite(a[i, 1]) and np.isfinite(a[i, 2])):
             return i
-    dt = p.dt
-    for i in range(n):
-        if not live[i]:
-            continue
-        r = transition(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
-                       a[i, 0], a[i, 1], a[i, 2])
-        x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3] = r[0], r[1], r[2], r[3]
-        x_new[i, 4], x_new[i, 5], x_new[i, 6], x_new[i, 7] = r[4], r[5], r[6], r[7]
-        obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
-        obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
-        success = r[12]
-        fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
-        if success:
-            fo[i, 1] = steps[i] * dt + r[10]
-            fo[i, 3] = r[11]
-        bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
-        bo[i, 5] = success or r[17]
-        steps[i] += 1
-        violations[i] += r[14]
-        bo[i, 6] = steps[i] >= max_steps
+    if p.nonlinear:
+        _nonlinear_batch(p, np.flatnonzero(live), x, a, steps, violations, max_steps, x_new, obs, fo, bo)
+        return -1
+    for i in range(n):  # the linear plant: transition's three parts, one sub-env at a time
+        if live[i]:
+            f, wt, wp = plant_inputs(p, a[i, 0], a[i, 1], a[i, 2])
+            s = linear_plant(p.dt, p.gravity, p.catch_radius, x[i, 0], x[i, 1], x[i, 2], x[i, 3],
+                             x[i, 4], x[i, 5], x[i, 6], x[i, 7], f, wt, wp)
+            _write_step(p, i, with_outcome(p, s), steps, violations, max_steps, x_new, obs, fo, bo)
     return -1
+
+
+def _write_step(p, i, r, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
+    """Write sub-env i's :func:`.dynamics.transition` result ``r`` and count its step."""
+    x_new[i, 0], x_new[i, 1], x_new[i, 2], x_new[i, 3] = r[0], r[1], r[2], r[3]
+    x_new[i, 4], x_new[i, 5], x_new[i, 6], x_new[i, 7] = r[4], r[5], r[6], r[7]
+    obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
+    obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
+    success = r[12]
+    fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
+    if success:
+        fo[i, 1] = steps[i] * p.dt + r[10]
+        fo[i, 3] = r[11]
+    bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
+    bo[i, 5] = success or r[17]
+    steps[i] += 1
+    violations[i] += r[14]
+    bo[i, 6] = steps[i] >= max_steps
+
+
+# Rows of the nonlinear loop's scratch: state, inputs, sines and cosines, the closest
+# approach, and the first contact (hit, sub-step, segment, velocities at its ends).
+_F, _WT, _WP, _ST, _CT, _SP, _CP, _SDT, _CDT, _SDP, _CDP = range(8, 19)
+_D2, _HIT, _KHIT, _CA, _CB, _CC, _V0, _V1 = 19, 20, 21, 22, 23, 24, 25, 28
+_ROWS, _CHUNK = 31, 128
+
+
+def _reducible(v):
+    """v where :func:`.dynamics.sin_cos_reduced` is valid, else 0 (then fixed by libm)."""
+    if abs(v) <= TRIG_REDUCED_MAX:
+        return v
+    return 0.0
+
+
+def _nonlinear_batch(p, live_idx, x, a, steps, violations, max_steps, x_new, obs, fo, bo):  # pragma: no cover
+    """:func:`.dynamics.nonlinear_plant` and the rules for the sub-envs ``live_idx``, by chunks.
+
+    The same functions as ``transition``, in another order: each sub-step runs over a
+    chunk of sub-envs, from one row per quantity of a scratch array ``S`` (structure of
+    arrays), so the compiler vectorizes it across sub-envs; the sines and cosines
+    likewise, by :func:`.dynamics.sin_cos_reduced`, and :func:`.dynamics.sin_cos` (libm)
+    afterwards where that is not valid. The arithmetic of each sub-env is unchanged:
+    results are identical to the bit to ``transition``'s.
+    """
+    S = np.empty((_ROWS, _CHUNK))  # allocated here, so the compiler knows it aliases nothing
+    h = p.dt / p.substeps
+    hh = 0.5 * h
+    for c0 in range(0, live_idx.shape[0], _CHUNK):
+        idx = live_idx[c0:c0 + _CHUNK]
+        m = idx.shape[0]
+        for j in range(m):
+            i = idx[j]
+            for q in range(8):
+                S[q, j] = x[i, q]
+            S[_F, j], S[_WT, j], S[_WP, j] = plant_inputs(p, a[i, 0], a[i, 1], a[i, 2])
+            S[_D2, j], S[_HIT, j] = np.inf, 0.0
+        for j in range(m):
+            S[_ST, j], S[_CT, j] = sin_cos_reduced(_reducible(S[6, j]))
+            S[_SP, j], S[_CP, j] = sin_cos_reduced(_reducible(S[7, j]))
+            S[_SDT, j], S[_CDT, j] = sin_cos_reduced(_reducible(hh * S[_WT, j]))
+            S[_SDP, j], S[_CDP, j] = sin_cos_reduced(_reducible(hh * S[_WP, j]))
+        unreduced = 0  # libm where the reduction is not valid (rare: huge angles or rates, NaN)
+        for j in range(m):
+            unreduced += not (_reducible(S[6, j]) == S[6, j] and _reducible(S[7, j]) == S[7, j]
+                              and _reducible(hh * S[_WT, j]) == hh * S[_WT, j]
+                              and _reducible(hh * S[_WP, j]) == hh * S[_WP, j])
+        for j in range(m if unreduced else 0):
+            S[_ST, j], S[_CT, j] = sin_cos(S[6, j])
+            S[_SP, j], S[_CP, j] = sin_cos(S[7, j])
+            S[_SDT, j], S[_CDT, j] = sin_cos(hh * S[_WT, j])
+            S[_SDP, j], S[_CDP, j] = sin_cos(hh * S[_WP, j])
+        for k in range(p.substeps):
+            for j in range(m):
+                px, py, pz, vx, vy, vz = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j]
+                r = rk4_substep(h, px, py, pz, vx, vy, vz, S[6, j], S[7, j], S[_F, j], S[_WT, j], S[_WP, j],
+                                S[_ST, j], S[_CT, j], S[_SP, j], S[_CP, j],
+                                S[_SDT, j], S[_CDT, j], S[_SDP, j], S[_CDP, j])
+                d2, ca, cb, cc = segment_closest(px, py, pz, r[0], r[1], r[2])
+                first = d2 <= p.contact_d2 and S[_HIT, j] == 0.0  # as in nonlinear_plant
+                if first:
+                    S[_HIT, j], S[_KHIT, j], S[_CA, j], S[_CB, j], S[_CC, j] = 1.0, k, ca, cb, cc
+                    S[_V0, j], S[_V0 + 1, j], S[_V0 + 2, j] = vx, vy, vz
+                    S[_V1, j], S[_V1 + 1, j], S[_V1 + 2, j] = r[3], r[4], r[5]
+                S[_D2, j] = d2 if d2 < S[_D2, j] else S[_D2, j]
+                S[0, j], S[1, j], S[2, j], S[3, j] = r[0], r[1], r[2], r[3]
+                S[4, j], S[5, j], S[6, j], S[7, j] = r[4], r[5], r[6], r[7]
+                S[_ST, j], S[_CT, j], S[_SP, j], S[_CP, j] = r[8], r[9], r[10], r[11]
+        for j in range(m):
+            hit = S[_HIT, j] != 0.0
+            t_hit, speed = 0.0, 0.0
+            if hit:
+                t_hit, speed = contact_in_substep(int(S[_KHIT, j]), h, p.catch_radius, S[_CA, j], S[_CB, j],
+                                                  S[_CC, j], S[_V0, j], S[_V0 + 1, j], S[_V0 + 2, j],
+                                                  S[_V1, j], S[_V1 + 1, j], S[_V1 + 2, j])
+            r = with_outcome(p, (S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j], S[7, j],
+                                 math.sqrt(S[_D2, j]), hit, t_hit, speed))
+            _write_step(p, idx[j], r, steps, violations, max_steps, x_new, obs, fo, bo)
 
 
 def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, steps,
@@ -167,8 +273,9 @@ def loops(compiled: bool = True) -> SimpleNamespace:
     from numba.extending import register_jitable
 
     _invalidate_stale_cache()
-    for fn in _JITABLE:
-        register_jitable(inline="always")(fn)
+    inline = {*_INLINE, _write_step, _reducible}
+    for fn in (*_JITABLE, _write_step, _reducible, _nonlinear_batch):
+        register_jitable(inline="always" if fn in inline else "never")(fn)
     jit = numba.njit(cache=True, fastmath=False)
     return SimpleNamespace(step=jit(step_batch), reset=jit(reset_batch), transition=jit(_record_transition),
                            compiled=True)

@@ -20,7 +20,8 @@ from .config import BallCatchConfig
 from .model import linear_model
 
 __all__ = ["start_state", "initial_state", "draw_initial", "RuleParams", "rule_params",
-           "segment_contact", "eq15_cost", "outside_failure_bound", "outcome",
+           "segment_contact", "segment_closest", "contact_fraction", "contact_bound", "eq15_cost",
+           "outside_failure_bound", "outcome",
            "MODE_COUNT", "MODE_TERMINATE", "MODE_PENALIZE", "VIOLATION_TOL"]
 
 # A state-constraint violation is counted beyond this margin, so that a controller
@@ -36,6 +37,7 @@ class RuleParams(NamedTuple):
     dt: float
     gravity: float
     catch_radius: float
+    contact_d2: float  # contact_bound(catch_radius): the catch test on squared distances
     catch_speed_max: float  # inf where the config says None
     v_max: float
     tilt_max: float
@@ -64,6 +66,7 @@ def rule_params(config: BallCatchConfig) -> RuleParams:
     off, scale = model.action_offset.tolist(), model.action_scale.tolist()
     return RuleParams(
         dt=float(c.dt), gravity=float(c.gravity), catch_radius=float(c.catch_radius),
+        contact_d2=contact_bound(float(c.catch_radius)),
         catch_speed_max=math.inf if c.catch_speed_max is None else float(c.catch_speed_max),
         v_max=float(c.v_max), tilt_max=float(c.tilt_max),
         position_limit=float(c.position_limit), velocity_limit=float(c.velocity_limit),
@@ -125,6 +128,18 @@ def segment_contact(px, py, pz, nx, ny, nz, radius):
     that is within ``radius``, and the fraction s of the segment at first contact (0
     where there is none).
     """
+    d2, a, b, c0 = segment_closest(px, py, pz, nx, ny, nz)
+    dist = math.sqrt(d2)
+    hit = dist <= radius
+    s_hit = contact_fraction(a, b, c0, radius) if hit else 0.0
+    return dist, hit, s_hit
+
+
+def segment_closest(px, py, pz, nx, ny, nz):
+    """``(d2, a, b, c0)``: the squared closest approach of the segment p -> n to the origin.
+
+    With d = n - p: a = |d|^2, b = p.d, c0 = |p|^2, what :func:`contact_fraction` needs.
+    """
     d0, d1, d2 = nx - px, ny - py, nz - pz
     a = d0 * d0 + d1 * d1 + d2 * d2
     b = px * d0 + py * d1 + pz * d2
@@ -135,16 +150,37 @@ def segment_contact(px, py, pz, nx, ny, nz, radius):
     else:
         s = 0.0
     q0, q1, q2 = px + s * d0, py + s * d1, pz + s * d2
-    dist = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-    hit = dist <= radius
-    s_hit = 0.0
-    if hit:
-        r2 = radius * radius
-        if c0 > r2:
-            disc = b * b - a * (c0 - r2)
-            s_hit = (-b - math.sqrt(disc if disc > 0.0 else 0.0)) / (a if a > 0.0 else 1.0)
-            s_hit = 0.0 if s_hit < 0.0 else (1.0 if s_hit > 1.0 else s_hit)
-    return dist, hit, s_hit
+    return q0 * q0 + q1 * q1 + q2 * q2, a, b, c0
+
+
+def contact_fraction(a, b, c0, radius):
+    """The first s in [0, 1] with |p + s d| = radius on a segment that comes within it.
+
+    ``a, b, c0`` as :func:`segment_closest` returns them; 0 where p is already inside.
+    """
+    r2 = radius * radius
+    if not c0 > r2:
+        return 0.0
+    disc = b * b - a * (c0 - r2)
+    s_hit = (-b - math.sqrt(disc if disc > 0.0 else 0.0)) / (a if a > 0.0 else 1.0)
+    return 0.0 if s_hit < 0.0 else (1.0 if s_hit > 1.0 else s_hit)
+
+
+def contact_bound(radius: float) -> float:
+    """The largest float ``d2`` with ``sqrt(d2) <= radius``.
+
+    ``d2 <= contact_bound(radius)`` is then exactly :func:`segment_contact`'s test
+    ``sqrt(d2) <= radius`` (sqrt is correctly rounded and monotone), without the root:
+    the nonlinear plant tests every sub-step so and takes one root per step.
+    """
+    if not radius >= 0.0:
+        raise ValueError(f"catch radius must be >= 0, got {radius}")
+    d2 = radius * radius
+    while math.sqrt(d2) > radius:
+        d2 = math.nextafter(d2, -math.inf)
+    while math.sqrt(math.nextafter(d2, math.inf)) <= radius:
+        d2 = math.nextafter(d2, math.inf)
+    return d2
 
 
 def eq15_cost(vx, vy, theta, phi, v_max, tilt_max):
