@@ -79,12 +79,13 @@ def step_batch(p, x, a, live, steps, violations, max_steps, x_new, obs, fo, bo):
     """:func:`.dynamics.transition` for every sub-env i with ``live[i]``; x (n, 8), a (n, 3).
 
     Writes the new state into ``x_new`` (n, 8) and ``obs`` (n, 8) float32 and the outputs
-    into ``fo`` (n, 6) float and ``bo`` (n, 7) bool, columns as ``FLOAT_ROWS`` and
-    ``BOOL_ROWS``; counts the step and its eq. 15 violation in ``steps`` and
-    ``violations``. Returns the index of the first live sub-env with a non-finite action
-    (nothing is written then), or -1. Sub-envs that are not live are left untouched.
-    Everything is sub-env-major, so each sub-env reads and writes a few contiguous rows.
-    The nonlinear plant runs in :func:`_nonlinear_chunk`: the same functions, reordered.
+    into ``fo`` (6, n) float and ``bo`` (7, n) bool, rows as ``FLOAT_ROWS`` and
+    ``BOOL_ROWS`` (each output contiguous, as the env hands it out); counts the step and
+    its eq. 15 violation in ``steps`` and ``violations``. Returns the index of the first
+    live sub-env with a non-finite action (nothing is written then), or -1. Sub-envs that
+    are not live are left untouched. State and action are sub-env-major, so each sub-env
+    reads and writes a few contiguous rows. The nonlinear plant runs in
+    :func:`_nonlinear_batch`: the same functions, reordered to vectorize.
     """
     n = x.shape[0]
     for i in range(n):
@@ -109,15 +110,15 @@ def _write_step(p, i, r, steps, violations, max_steps, x_new, obs, fo, bo):  # p
     obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3] = r[0], r[1], r[2], r[3]
     obs[i, 4], obs[i, 5], obs[i, 6], obs[i, 7] = r[4], r[5], r[6], r[7]
     success = r[12]
-    fo[i, 0], bo[i, 0], fo[i, 2], bo[i, 1], bo[i, 2] = r[8], r[9], r[11], success, r[13]
+    fo[0, i], bo[0, i], fo[2, i], bo[1, i], bo[2, i] = r[8], r[9], r[11], success, r[13]
     if success:
-        fo[i, 1] = steps[i] * p.dt + r[10]
-        fo[i, 3] = r[11]
-    bo[i, 3], fo[i, 4], bo[i, 4], fo[i, 5] = r[14], r[15], r[16], r[18]
-    bo[i, 5] = success or r[17]
+        fo[1, i] = steps[i] * p.dt + r[10]
+        fo[3, i] = r[11]
+    bo[3, i], fo[4, i], bo[4, i], fo[5, i] = r[14], r[15], r[16], r[18]
+    bo[5, i] = success or r[17]
     steps[i] += 1
     violations[i] += r[14]
-    bo[i, 6] = steps[i] >= max_steps
+    bo[6, i] = steps[i] >= max_steps
 
 
 # Rows of the nonlinear loop's scratch: state, inputs, sines and cosines, the closest

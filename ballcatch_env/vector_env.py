@@ -242,7 +242,7 @@ class BallCatchVectorEnv(VectorEnv):
         caller restarts them.
         """
         n = self.num_envs
-        fo, bo = np.zeros((n, len(FLOAT_ROWS))), np.zeros((n, len(BOOL_ROWS)), dtype=bool)
+        fo, bo = np.zeros((len(FLOAT_ROWS), n)), np.zeros((len(BOOL_ROWS), n), dtype=bool)
         obs = np.empty((n, 8), dtype=np.float32)
         bad = self._loops.step(self._params, self._x, a, live, self._steps, self._violations,
                                self.max_episode_steps, self._x_next, obs, fo, bo)
@@ -250,8 +250,8 @@ class BallCatchVectorEnv(VectorEnv):
             raise ValueError(f"actions must be finite; sub-env {bad} got {a[bad]}")
         self._x, self._x_next = self._x_next, self._x
         self._obs = obs
-        o = dict(zip(FLOAT_ROWS, fo.T))
-        o.update(zip(BOOL_ROWS, bo.T))
+        o = dict(zip(FLOAT_ROWS, fo))  # fresh contiguous rows, handed out as they are
+        o.update(zip(BOOL_ROWS, bo))
         o["constraint_violations"] = self._violations.copy()  # masked by live in info
         return o
 
@@ -268,8 +268,7 @@ class BallCatchVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask})")
         live = ~restarted if mode == AutoresetMode.NEXT_STEP else self._all
         o = self._physics(a, live)
-        # Contiguous copies of what every caller reads; info keeps the column views.
-        terminated, truncated = o["terminated"].copy(), o["truncated"].copy()
+        terminated, truncated = o["terminated"], o["truncated"]
         info: dict[str, Any] = {}
         for key in _STEP_KEYS:
             info[key], info["_" + key] = o[key], live.copy()
@@ -288,7 +287,7 @@ class BallCatchVectorEnv(VectorEnv):
         if self._renderers is not None:
             for i in np.flatnonzero(live & ~restarted).tolist():
                 self._renderers[i].append(self._x[i].tolist(), self._steps[i] * self.config.dt)
-        return self._observe(observe), o["reward"].copy(), terminated, truncated, info
+        return self._observe(observe), o["reward"], terminated, truncated, info
 
     def _same_step_reset(self, info: dict[str, Any], obs: np.ndarray,
                          ended: np.ndarray) -> dict[str, Any]:

@@ -59,7 +59,7 @@ def _run(loop, p, x, a, live):
     steps = np.arange(n, dtype=np.int64)
     viol = np.zeros(n, dtype=np.int64)
     x_new, obs = np.full((n, 8), -7.0), np.full((n, 8), -7.0, dtype=np.float32)
-    fo, bo = np.full((n, len(FLOAT_ROWS)), -7.0), np.zeros((n, len(BOOL_ROWS)), dtype=bool)
+    fo, bo = np.full((len(FLOAT_ROWS), n), -7.0), np.zeros((len(BOOL_ROWS), n), dtype=bool)
     assert loop(p, x, a, live, steps, viol, 40, x_new, obs, fo, bo) == -1
     return x_new, obs, fo, bo, steps, viol
 
@@ -73,6 +73,7 @@ def test_chunked_nonlinear_loop_is_the_transition_to_the_bit(compiled, n):
     x, a = _states(n, seed=n)
     live = np.random.default_rng(1).random(n) < 0.8
     x_new, obs, fo, bo, steps, viol = _run(kernels.loops(compiled).step, p, x, a, live)
+    fo, bo = fo.T, bo.T
     contacts = 0
     for i in range(n):
         if not live[i]:
@@ -94,9 +95,8 @@ def test_chunked_nonlinear_loop_is_the_transition_to_the_bit(compiled, n):
 @needs_numba
 def test_compiled_loops_compile_without_numba_warnings(recwarn):
     """The loops compile silently (numba's IR inliner warns on some shapes of code)."""
-    from numba.core.errors import NumbaWarning
-
     import numba
+    from numba.core.errors import NumbaWarning
 
     p = rules.rule_params(BallCatchConfig(dynamics="nonlinear"))
     x, a = _states(5, seed=0)
