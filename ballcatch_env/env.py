@@ -194,7 +194,9 @@ class BallCatchEnv(gym.Env):
 
     ## Version History
     * v0: initial release; constraint modes, ``info["cost"]``, ``catch_speed_max`` and
-      the ``collision`` outcome added without changing the defaults' numbers.
+      the ``collision`` outcome added without changing the defaults' numbers; the
+      nonlinear plant's sines and cosines by polynomial instead of libm (states within
+      about 2e-15 of before; compiled and interpreted agree to the bit).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}

@@ -29,7 +29,6 @@ import numpy as np
 from . import dynamics, rules
 from .dynamics import (
     TRIG_REDUCED_MAX,
-    contact_in_substep,
     linear_plant,
     plant_inputs,
     rk4_substep,
@@ -121,11 +120,10 @@ def _write_step(p, i, r, steps, violations, max_steps, x_new, obs, fo, bo):  # p
     bo[6, i] = steps[i] >= max_steps
 
 
-# Rows of the nonlinear loop's scratch: state, inputs, sines and cosines, the closest
-# approach, and the first contact (hit, sub-step, segment, velocities at its ends).
+# Rows of the nonlinear loop's scratch: state, inputs, sines and cosines, closest approach.
 _F, _WT, _WP, _ST, _CT, _SP, _CP, _SDT, _CDT, _SDP, _CDP = range(8, 19)
-_D2, _HIT, _KHIT, _CA, _CB, _CC, _V0, _V1 = 19, 20, 21, 22, 23, 24, 25, 28
-_ROWS, _CHUNK = 31, 128
+_D2, _HIT = 19, 20
+_ROWS, _CHUNK = 21, 128
 
 
 def _reducible(v):
@@ -142,8 +140,10 @@ def _nonlinear_batch(p, live_idx, x, a, steps, violations, max_steps, x_new, obs
     chunk of sub-envs, from one row per quantity of a scratch array ``S`` (structure of
     arrays), so the compiler vectorizes it across sub-envs; the sines and cosines
     likewise, by :func:`.dynamics.sin_cos_reduced`, and :func:`.dynamics.sin_cos` (libm)
-    afterwards where that is not valid. The arithmetic of each sub-env is unchanged:
-    results are identical to the bit to ``transition``'s.
+    afterwards where that is not valid. Only whether a sub-step came within the catch
+    radius is kept: a step with a contact (at most one an episode) is run again by
+    ``transition`` for the time and speed of its first contact. The arithmetic of each
+    sub-env is unchanged: results are identical to the bit to ``transition``'s.
     """
     S = np.empty((_ROWS, _CHUNK))  # allocated here, so the compiler knows it aliases nothing
     h = p.dt / p.substeps
@@ -172,32 +172,27 @@ def _nonlinear_batch(p, live_idx, x, a, steps, violations, max_steps, x_new, obs
             S[_SP, j], S[_CP, j] = sin_cos(S[7, j])
             S[_SDT, j], S[_CDT, j] = sin_cos(hh * S[_WT, j])
             S[_SDP, j], S[_CDP, j] = sin_cos(hh * S[_WP, j])
-        for k in range(p.substeps):
+        for _ in range(p.substeps):
             for j in range(m):
                 px, py, pz, vx, vy, vz = S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j]
                 r = rk4_substep(h, px, py, pz, vx, vy, vz, S[6, j], S[7, j], S[_F, j], S[_WT, j], S[_WP, j],
                                 S[_ST, j], S[_CT, j], S[_SP, j], S[_CP, j],
                                 S[_SDT, j], S[_CDT, j], S[_SDP, j], S[_CDP, j])
-                d2, ca, cb, cc = segment_closest(px, py, pz, r[0], r[1], r[2])
-                first = d2 <= p.contact_d2 and S[_HIT, j] == 0.0  # as in nonlinear_plant
-                if first:
-                    S[_HIT, j], S[_KHIT, j], S[_CA, j], S[_CB, j], S[_CC, j] = 1.0, k, ca, cb, cc
-                    S[_V0, j], S[_V0 + 1, j], S[_V0 + 2, j] = vx, vy, vz
-                    S[_V1, j], S[_V1 + 1, j], S[_V1 + 2, j] = r[3], r[4], r[5]
+                d2 = segment_closest(px, py, pz, r[0], r[1], r[2])[0]
+                S[_HIT, j] = 1.0 if d2 <= p.contact_d2 else S[_HIT, j]
                 S[_D2, j] = d2 if d2 < S[_D2, j] else S[_D2, j]
                 S[0, j], S[1, j], S[2, j], S[3, j] = r[0], r[1], r[2], r[3]
                 S[4, j], S[5, j], S[6, j], S[7, j] = r[4], r[5], r[6], r[7]
                 S[_ST, j], S[_CT, j], S[_SP, j], S[_CP, j] = r[8], r[9], r[10], r[11]
         for j in range(m):
-            hit = S[_HIT, j] != 0.0
-            t_hit, speed = 0.0, 0.0
-            if hit:
-                t_hit, speed = contact_in_substep(int(S[_KHIT, j]), h, p.catch_radius, S[_CA, j], S[_CB, j],
-                                                  S[_CC, j], S[_V0, j], S[_V0 + 1, j], S[_V0 + 2, j],
-                                                  S[_V1, j], S[_V1 + 1, j], S[_V1 + 2, j])
-            r = with_outcome(p, (S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j], S[7, j],
-                                 math.sqrt(S[_D2, j]), hit, t_hit, speed))
-            _write_step(p, idx[j], r, steps, violations, max_steps, x_new, obs, fo, bo)
+            i = idx[j]
+            if S[_HIT, j] == 0.0:
+                r = with_outcome(p, (S[0, j], S[1, j], S[2, j], S[3, j], S[4, j], S[5, j], S[6, j],
+                                     S[7, j], math.sqrt(S[_D2, j]), False, 0.0, 0.0))
+            else:  # a contact: nonlinear_plant itself gives its time and speed (and the same rest)
+                r = transition(p, x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
+                               a[i, 0], a[i, 1], a[i, 2])
+            _write_step(p, i, r, steps, violations, max_steps, x_new, obs, fo, bo)
 
 
 def reset_batch(done, blocks, pos, ranges, pinned, pin_mask, x, obs, ic_out, steps,
