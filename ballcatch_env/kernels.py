@@ -1,12 +1,14 @@
 """Batch loops of the vector env over the one definition of the rules, interpreted or compiled.
 
 :func:`step_batch` runs :func:`.dynamics.transition` (plant and rules) for every live
-sub-env; :func:`reset_batch` starts the done ones from their uniforms with
+sub-env (the nonlinear plant's functions reordered by :func:`_nonlinear_batch`, so that
+its sub-steps vectorize across sub-envs); :func:`reset_batch` starts the done ones from their uniforms with
 :func:`.rules.draw_initial` and :func:`.rules.initial_state`. ``loops(compiled=True)``
 hands out numba-compiled versions of these loops and of ``transition`` (the single env's
 nonlinear step): numba compiles the same plain-Python rule functions, registered with
 ``register_jitable``, without fast-math (no reassociation, no fused multiply-add), so
-compiled and interpreted results agree to the bit, up to the last ulp of sin and cos.
+compiled and interpreted results agree to the bit (the plants' sines and cosines are
+polynomials, :func:`.dynamics.sin_cos_reduced`, on both paths).
 
 numba is imported only when a compiled loop is first asked for. Compiled code is cached
 on disk; as numba's cache watches only the file of the compiled function, the loops'
@@ -46,8 +48,8 @@ logger = logging.getLogger(__name__)
 
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.segment_closest,
-            rules.contact_fraction, rules.eq15_cost,
-            rules.outside_failure_bound, rules.outcome, dynamics.thrust_acceleration,
+            rules.contact_fraction, rules.eq15_cost, rules.outside_failure_bound, rules.outcome,
+            dynamics.thrust_acceleration,
             dynamics.thrust_acceleration_sc, dynamics.sin_cos, dynamics.sin_cos_reduced,
             dynamics.rk4_substep, dynamics.contact_in_substep, dynamics.plant_inputs,
             dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition,
