@@ -65,14 +65,13 @@ def nonlinear_plant(dt, substeps, radius, contact_d2, px, py, pz, vx, vy, vz, th
     :func:`.rules.contact_bound` of ``radius``. The contact speed is interpolated within
     the sub-step of first contact. Each sub-step is :func:`rk4_substep` and
     :func:`.rules.segment_closest` (squared distances: one root per step, the same
-    numbers as :func:`.rules.segment_contact`'s); the first contact is resolved at the end
-    by :func:`contact_in_substep`. The vector env's compiled loop runs the same
-    functions, sub-step by sub-step over many sub-envs.
+    numbers as :func:`.rules.segment_contact`'s), the first contact
+    :func:`contact_in_substep`. The vector env's compiled loop runs the same functions,
+    sub-step by sub-step over many sub-envs.
     """
     h = dt / substeps
     hh = 0.5 * h
-    d2_min, hit, k_hit, ca, cb, cc = math.inf, False, 0, 0.0, 0.0, 0.0
-    v0x = v0y = v0z = v1x = v1y = v1z = 0.0
+    d2_min, hit, t_hit, speed = math.inf, False, 0.0, 0.0
     st, ct = sin_cos(th)
     sp, cp = sin_cos(ph)
     sdt, cdt = sin_cos(hh * wt)
@@ -81,15 +80,12 @@ def nonlinear_plant(dt, substeps, radius, contact_d2, px, py, pz, vx, vy, vz, th
         r = rk4_substep(h, px, py, pz, vx, vy, vz, th, ph, f, wt, wp,
                         st, ct, sp, cp, sdt, cdt, sdp, cdp)
         d2, a, b, c0 = segment_closest(px, py, pz, r[0], r[1], r[2])
-        if d2 <= contact_d2 and not hit:  # the step's first contact: where to resolve it
-            hit, k_hit, ca, cb, cc = True, k, a, b, c0
-            v0x, v0y, v0z, v1x, v1y, v1z = vx, vy, vz, r[3], r[4], r[5]
+        if d2 <= contact_d2 and not hit:
+            hit = True
+            t_hit, speed = contact_in_substep(k, h, radius, a, b, c0, vx, vy, vz, r[3], r[4], r[5])
         d2_min = d2 if d2 < d2_min else d2_min
         px, py, pz, vx, vy, vz, th, ph = r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
         st, ct, sp, cp = r[8], r[9], r[10], r[11]
-    t_hit, speed = 0.0, 0.0
-    if hit:
-        t_hit, speed = contact_in_substep(k_hit, h, radius, ca, cb, cc, v0x, v0y, v0z, v1x, v1y, v1z)
     return px, py, pz, vx, vy, vz, th, ph, math.sqrt(d2_min), hit, t_hit, speed
 
 

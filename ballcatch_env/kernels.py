@@ -2,8 +2,8 @@
 
 :func:`step_batch` runs :func:`.dynamics.transition` (plant and rules) for every live
 sub-env (the nonlinear plant's functions reordered by :func:`_nonlinear_batch`, so that
-its sub-steps vectorize across sub-envs); :func:`reset_batch` starts the done ones from their uniforms with
-:func:`.rules.draw_initial` and :func:`.rules.initial_state`. ``loops(compiled=True)``
+its sub-steps vectorize across sub-envs); :func:`reset_batch` starts the done ones from
+their uniforms with :func:`.rules.draw_initial` and :func:`.rules.initial_state`. ``loops(compiled=True)``
 hands out numba-compiled versions of these loops and of ``transition`` (the single env's
 nonlinear step): numba compiles the same plain-Python rule functions, registered with
 ``register_jitable``, without fast-math (no reassociation, no fused multiply-add), so
@@ -49,8 +49,8 @@ logger = logging.getLogger(__name__)
 AVAILABLE = importlib.util.find_spec("numba") is not None
 _JITABLE = (rules.draw_initial, rules.initial_state, rules.segment_contact, rules.segment_closest,
             rules.contact_fraction, rules.eq15_cost, rules.outside_failure_bound, rules.outcome,
-            dynamics.thrust_acceleration,
-            dynamics.thrust_acceleration_sc, dynamics.sin_cos, dynamics.sin_cos_reduced,
+            dynamics.thrust_acceleration, dynamics.thrust_acceleration_sc, dynamics.sin_cos,
+            dynamics.sin_cos_reduced,
             dynamics.rk4_substep, dynamics.contact_in_substep, dynamics.plant_inputs,
             dynamics.linear_plant, dynamics.nonlinear_plant, dynamics.transition,
             dynamics.with_outcome)
@@ -166,9 +166,9 @@ def _nonlinear_batch(p, live_idx, x, a, steps, violations, max_steps, x_new, obs
             S[_SDP, j], S[_CDP, j] = sin_cos_reduced(_reducible(hh * S[_WP, j]))
         unreduced = 0  # libm where the reduction is not valid (rare: huge angles or rates, NaN)
         for j in range(m):
-            unreduced += not (_reducible(S[6, j]) == S[6, j] and _reducible(S[7, j]) == S[7, j]
-                              and _reducible(hh * S[_WT, j]) == hh * S[_WT, j]
-                              and _reducible(hh * S[_WP, j]) == hh * S[_WP, j])
+            unreduced += not (abs(S[6, j]) <= TRIG_REDUCED_MAX and abs(S[7, j]) <= TRIG_REDUCED_MAX
+                              and abs(hh * S[_WT, j]) <= TRIG_REDUCED_MAX
+                              and abs(hh * S[_WP, j]) <= TRIG_REDUCED_MAX)
         for j in range(m if unreduced else 0):
             S[_ST, j], S[_CT, j] = sin_cos(S[6, j])
             S[_SP, j], S[_CP, j] = sin_cos(S[7, j])
