@@ -10,9 +10,9 @@ from .estimator import BallStateEstimator, EstimatorSettings
 from .intercept import InterceptInfo, InterceptMPC
 from .lqr import PAPER_Q, PAPER_R, LQRController, dlqr
 from .mpc import MPCController, SolveInfo
-from .polytope import Polytope
 from .safety_filter import FilterInfo, SafetyFilter
 from .sets import (
+    Polytope,
     TerminalSet,
     admissible_constraints,
     controllability_rank,

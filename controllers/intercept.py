@@ -3,10 +3,10 @@
 At each step it plans an input sequence, within the input box and the paper's state
 constraints (eq. 15), whose predicted segment point reaches the catch radius at a catch step
 it chooses, applies u(0) and replans. The planning is the ceiling's own catch program
-(:mod:`controllers.catch`): on the linear plant :class:`~controllers.catch.planner.LinearCatchPlanner`
+(:mod:`controllers.catch`): on the linear plant :class:`~controllers.catch.linear.planner.LinearCatchPlanner`
 (earliest feasible catch step, lowest relative speed at contact among plans for it, the
 closest approach where no catch is feasible); on the nonlinear plant the thrust-direction
-planner ``controllers.intercept_nonlinear.NonlinearCatchPlanner``.
+planner ``controllers.catch.nonlinear.planner.NonlinearCatchPlanner``.
 
 Time. The episode is ``model.config.max_episode_steps`` long; the controller counts each
 row's steps since :meth:`reset` or since ``episode_start`` marked it (stable-baselines3's
@@ -29,11 +29,11 @@ from ballcatch_env import LinearModel
 
 from .base import Controller, as_states, model_observation_limit
 from .catch.leveling import leveling_input
-from .catch.linear import SEGMENT_POINTS
-from .catch.planner import LinearCatchPlanner
-from .catch.program import CatchCost, check_rules
+from .catch.linear.planner import LinearCatchPlanner
+from .catch.linear.program import CatchCost, check_rules
+from .catch.linear.scan import SEGMENT_POINTS
+from .catch.nonlinear.planner import NonlinearCatchPlanner
 from .catch.types import UNCERTAINTY_K, CatchChoice, CatchPlan, Tightening
-from .intercept_nonlinear import NonlinearCatchPlanner
 
 __all__ = ["InterceptInfo", "InterceptMPC"]
 

@@ -11,13 +11,11 @@ import numpy as np
 
 from ballcatch_env import LinearModel
 
-from ._xf_shortcuts import terminal_set_is_flat, terminal_set_within
 from .base import Controller
 from .lqr import check_weights, dlqr
-from .mpc_qp import build_condensed_qp, soften
-from .polytope import Polytope
-from .qp_solvers import BACKENDS, make_backend
-from .sets import TerminalSet, terminal_set
+from .qp import BACKENDS, build_condensed_qp, make_backend, soften
+from .sets import Polytope, TerminalSet, terminal_set
+from .sets.xf_shortcuts import terminal_set_is_flat, terminal_set_within
 
 __all__ = ["MPCController", "SolveInfo", "MAX_HORIZON", "EAGER_XF_LPS", "MAX_TIGHTENING"]
 

@@ -8,9 +8,9 @@ import pytest
 from scipy.optimize import linprog
 
 from ballcatch_env import BallCatchConfig, BallCatchEnv, linear_model, start_state
-from controllers.catch.linear import CatchScanner, linear_catchability, rollout
-from controllers.catch.program import RADIUS_MARGIN, CatchProgram, state_bounds
-from controllers.mpc_qp import prediction_matrices
+from controllers.catch.linear.program import RADIUS_MARGIN, CatchProgram, state_bounds
+from controllers.catch.linear.scan import CatchScanner, linear_catchability, rollout
+from controllers.qp.condensed import prediction_matrices
 
 CONFIG = BallCatchConfig(p_y0_range=(0.0, 0.0))
 MODEL = linear_model(CONFIG)

@@ -8,10 +8,10 @@ import pytest
 
 from ballcatch_env import BallCatchConfig, BallCatchEnv, linear_model, start_state
 from controllers import InterceptMPC
-from controllers.catch.linear import linear_catchability
-from controllers.catch.planner import RADIUS_MARGIN_GENTLE, LinearCatchPlanner
+from controllers.catch.linear.planner import RADIUS_MARGIN_GENTLE, LinearCatchPlanner
+from controllers.catch.linear.scan import linear_catchability
+from controllers.catch.nonlinear.planner import NonlinearCatchPlanner
 from controllers.catch.types import CatchChoice
-from controllers.intercept_nonlinear import NonlinearCatchPlanner
 
 NONLINEAR = linear_model(BallCatchConfig(dynamics="nonlinear", p_y0_range=(0.0, 0.0)))
 

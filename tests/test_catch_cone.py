@@ -1,4 +1,4 @@
-"""The nonlinear plant's certified upper bound (controllers.catch.cone) and its thrust sets."""
+"""The nonlinear plant's certified upper bound (controllers.catch.nonlinear.cone) and its thrust sets."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 
 from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, nonlinear_step, start_state
 from controllers import LQRController, MPCController
-from controllers.catch.cone import ConeRelaxation, cone_catchable
-from controllers.catch.thrust_set import box_normals, direction, set_rhs, support
-from controllers.intercept_nonlinear import NonlinearCatchPlanner
+from controllers.catch.nonlinear.cone import ConeRelaxation, cone_catchable
+from controllers.catch.nonlinear.planner import NonlinearCatchPlanner
+from controllers.catch.nonlinear.thrust_set import box_normals, direction, set_rhs, support
 
 CONFIG = BallCatchConfig(dynamics="nonlinear", p_y0_range=(0.0, 0.0))
 T = CONFIG.tilt_max

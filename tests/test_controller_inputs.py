@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import controllers._set_cache as set_cache
+import controllers.sets.set_cache as set_cache
 from ballcatch_env import BallCatchConfig, linear_model
 from controllers import LQRController, MPCController, Polytope, terminal_set
-from controllers._xf_shortcuts import terminal_set_is_flat, terminal_set_within
 from controllers.base import model_observation_limit
 from controllers.mpc import MAX_HORIZON
+from controllers.sets.xf_shortcuts import terminal_set_is_flat, terminal_set_within
 
 PHYSICAL = linear_model(BallCatchConfig())
 PAPER = linear_model(BallCatchConfig(constraints="paper"))

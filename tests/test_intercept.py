@@ -10,7 +10,7 @@ import pytest
 
 from ballcatch_env import BallCatchConfig, BallCatchEnv, linear_model, start_state
 from controllers import InterceptMPC, MPCController
-from controllers.catch.planner import LinearCatchPlanner
+from controllers.catch.linear.planner import LinearCatchPlanner
 
 ENV_KW = {"p_y0_range": (0.0, 0.0)}
 CELLS = [(-2.0, 0.0, 3.0), (-4.0, 2.0, 6.0), (-1.0, -1.5, 2.0), (3.0, 1.0, 8.0), (-6.0, 4.0, 10.0),
@@ -168,7 +168,7 @@ def test_catch_speed_cap_is_honoured_in_closed_loop():
 
 
 def test_nonlinear_plant_gets_the_nonlinear_planner():
-    from controllers.intercept_nonlinear import NonlinearCatchPlanner
+    from controllers.catch.nonlinear.planner import NonlinearCatchPlanner
 
     ctrl = InterceptMPC(linear_model(BallCatchConfig(dynamics="nonlinear")))
     assert isinstance(ctrl._new_planner(), NonlinearCatchPlanner)

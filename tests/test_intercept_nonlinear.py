@@ -1,4 +1,4 @@
-"""The nonlinear-plant catch planner (controllers.intercept_nonlinear)."""
+"""The nonlinear-plant catch planner (controllers.catch.nonlinear.planner)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from ballcatch_env import BallCatchEnv, linear_model, nonlinear_step, start_state
 from benchmarks.speed.intercept_eval import run_cells
-from controllers.intercept_nonlinear import NonlinearCatchPlanner
+from controllers.catch.nonlinear.planner import NonlinearCatchPlanner
 
 ENV = BallCatchEnv(dynamics="nonlinear", p_y0_range=(0.0, 0.0))
 MODEL = ENV.model

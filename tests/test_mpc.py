@@ -14,7 +14,7 @@ import ballcatch_env  # noqa: F401
 from ballcatch_env import BallCatchConfig, linear_model
 from controllers import LQRController
 from controllers.mpc import MPCController
-from controllers.qp_solvers import QPResult
+from controllers.qp.backends import QPResult
 
 PRESETS = ("physical", "paper")
 

@@ -1,4 +1,4 @@
-"""Tests of controllers.polytope and controllers.sets (X_f, X_N, eq. 18 and 20)."""
+"""Tests of controllers.sets.polytope and controllers.sets (X_f, X_N, eq. 18 and 20)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from state_samplers import random_states, state_grid
 
 from ballcatch_env import BallCatchConfig, linear_model
 from controllers.lqr import LQRController
-from controllers.polytope import Polytope, convex_hull_2d
 from controllers.sets import (
     MaximalAdmissibleSetError,
     TerminalSet,
@@ -25,6 +24,7 @@ from controllers.sets import (
     maximal_admissible_set,
     terminal_set,
 )
+from controllers.sets.polytope import Polytope, convex_hull_2d
 
 PX, PZ, VZ = 0, 2, 5
 
@@ -606,8 +606,8 @@ def test_convex_hull_2d():
 
 # ------------------------------------------------------------------ cache
 def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
-    import controllers._set_cache as set_cache
     import controllers.sets as sets_module
+    import controllers.sets.set_cache as set_cache
 
     model, lqr, _ = paper
     A_K = model.A + model.B @ lqr.K
@@ -639,7 +639,7 @@ def test_admissible_sets_are_cached_by_their_exact_inputs(paper):
     ({"k": (np.zeros((2, 8)), np.zeros(2), -1)}, ValueError),
 ])
 def test_add_admissible_sets_rejects_bad_entries(bad, exc):
-    from controllers._set_cache import add_admissible_sets
+    from controllers.sets.set_cache import add_admissible_sets
 
     with pytest.raises(exc):
         add_admissible_sets(bad)

@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  wall time, {args.workers} worker(s), empty cache: {wall:6.2f} s  (goal <= 30 s on 2 cores)")
     print(f"  wall time, rerun from the cache:           {cached:6.2f} s")
     # Reference: what one cell's full scan (every k and s, no prefilter) would cost.
-    from controllers.catch.linear import scanner_for
+    from controllers.catch.linear.scan import scanner_for
 
     scanner = scanner_for(BallCatchConfig(**env_kwargs), args.rules)
     cell = parse_grid(args.grid).cells[len(rows) // 2]

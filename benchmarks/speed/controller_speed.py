@@ -27,7 +27,7 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, linear_model
 from controllers import LQRController, MPCController, terminal_set
-from controllers.qp_solvers import ClarabelQP, DaqpQP
+from controllers.qp.backends import ClarabelQP, DaqpQP
 
 from ..cli_help import plain
 from ..markdown import command_line, table, write_fragment

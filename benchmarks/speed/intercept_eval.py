@@ -1,6 +1,6 @@
 """Closed-loop evaluation of the nonlinear catch planner over a grid, one episode per cell.
 
-Runs :class:`controllers.intercept_nonlinear.NonlinearCatchPlanner` on
+Runs :class:`controllers.catch.nonlinear.planner.NonlinearCatchPlanner` on
 ``BallCatchVectorEnv(dynamics="nonlinear", p_y0_range=(0, 0))`` from the grid's starts and
 counts catches (``info["is_success"]``) and catches within eq. 15 (episodes whose
 ``constraint_violations`` stay 0). Prints the per-step compute (median, p95; wall and
@@ -37,7 +37,7 @@ def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs:
     Returns the per-cell rows, and per planning call its wall time, its process CPU time
     and the bare solve time (s). On a shared machine the CPU time is the steadier measure.
     """
-    from controllers.intercept_nonlinear import NonlinearCatchPlanner
+    from controllers.catch.nonlinear.planner import NonlinearCatchPlanner
 
     kwargs = {"dynamics": "nonlinear", "p_y0_range": (0.0, 0.0), **(env_kwargs or {})}
     n = len(cells)

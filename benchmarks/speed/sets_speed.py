@@ -17,9 +17,9 @@ import time
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, linear_model
-from controllers._set_cache import clear_admissible_sets
 from controllers.lqr import LQRController
 from controllers.sets import feasible_set_lifted, terminal_set
+from controllers.sets.set_cache import clear_admissible_sets
 
 
 def main(argv: list[str] | None = None) -> None:

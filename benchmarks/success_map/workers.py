@@ -38,9 +38,9 @@ PARENT_POLL_S = 0.2
 
 def set_cache() -> Any:
     """The module holding the process's cache of maximal admissible sets."""
-    from controllers import _set_cache
+    from controllers.sets import set_cache
 
-    return _set_cache
+    return set_cache
 
 
 class ControllerCache:
@@ -91,7 +91,7 @@ class ControllerCache:
                 self.get(spec, dynamics, config, model)
             except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
                 logger.debug("warm-up of %s (%s) failed: %s", spec.text, dynamics, exc)
-        module = sys.modules.get("controllers._set_cache")
+        module = sys.modules.get("controllers.sets.set_cache")
         return module.cached_admissible_sets() if module is not None else {}
 
 

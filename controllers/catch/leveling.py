@@ -4,7 +4,7 @@ With f = max(f_min, 0) and the body rates driving the tilt back to level (clippe
 rate bound), |theta| and |phi| only shrink, so this input never tilts past eq. 15's bound.
 On the nonlinear plant (acceleration f R e3 = 0) it cannot change |vx|, |vy| either; on the
 linear plant (g theta) they still move by at most g theta^2 / (2 w_max) while leveling, the
-room the closest-approach plans' viability rows keep (:mod:`controllers.catch.program`).
+room the closest-approach plans' viability rows keep (:mod:`controllers.catch.linear.program`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Whether a start at rest and level can be caught at all: the ceiling's one cell.
 
 Linear plant: exact (up to the fixed points on each step's segment, see
-:mod:`controllers.catch.linear`), one SOCP per catch step and segment point.
-Nonlinear plant: an upper bound from the thrust-cone relaxation (:mod:`controllers.catch.cone`).
+:mod:`controllers.catch.linear.scan`), one SOCP per catch step and segment point.
+Nonlinear plant: an upper bound from the thrust-cone relaxation (:mod:`controllers.catch.nonlinear.cone`).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, start_state
 
-from .cone import cone_catchable
-from .linear import linear_catchability
-from .program import check_rules
+from .linear.program import check_rules
+from .linear.scan import linear_catchability
+from .nonlinear.cone import cone_catchable
 from .types import Catchability
 
 __all__ = ["catchable", "nonlinear_bound"]

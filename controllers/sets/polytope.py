@@ -18,7 +18,7 @@ __all__ = ["Polytope", "convex_hull_2d"]
 
 logger = logging.getLogger(__name__)
 
-_NORM_EPS = 1e-12  # rows with a smaller norm count as zero rows
+NORM_EPS = 1e-12  # rows with a smaller norm count as zero rows
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -35,7 +35,7 @@ def _as_rng(rng: Any) -> np.random.Generator:
     raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
 
 
-def _lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
+def lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
             A_eq: np.ndarray | None = None, b_eq: np.ndarray | None = None,
             bounds: Any = (None, None)) -> tuple[str, float, np.ndarray | None]:
     """max c'x s.t. A_ub x <= b_ub (and A_eq x = b_eq); free variables by default.
@@ -63,7 +63,7 @@ def _lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
     raise RuntimeError(f"linprog (highs) failed: status {res.status}, {res.message}")
 
 
-def _irredundant_mask(H: np.ndarray, h: np.ndarray, tol: float,
+def irredundant_mask(H: np.ndarray, h: np.ndarray, tol: float,
                       needed: np.ndarray | None = None) -> np.ndarray:
     """Mask of the rows to keep so that {H x <= h} is unchanged and no kept row is redundant.
 
@@ -81,7 +81,7 @@ def _irredundant_mask(H: np.ndarray, h: np.ndarray, tol: float,
         # Cap the objective row itself so the LP stays bounded.
         A = np.vstack([H[keep], H[i]])
         b = np.concatenate([h[keep], [h[i] + 1.0]])
-        status, val, _ = _lp_max(H[i], A, b)
+        status, val, _ = lp_max(H[i], A, b)
         if status == "infeasible" or val > h[i] + tol:  # infeasible: numerically empty, keep
             keep[i] = True
     return keep
@@ -208,7 +208,7 @@ class Polytope:
     def normalized(self) -> Polytope:
         """Same set with unit-norm rows (zero rows kept as they are)."""
         n = self._row_norms()
-        s = np.where(n > _NORM_EPS, n, 1.0)
+        s = np.where(n > NORM_EPS, n, 1.0)
         return Polytope(self._H / s[:, None], self._h / s)
 
     def contains(self, x: Any, tol: float = 1e-9) -> bool | np.ndarray:
@@ -229,7 +229,7 @@ class Polytope:
             raise ValueError(f"x must have shape ({self.dim},) or (n, {self.dim}), got {x.shape}")
         if tol < 0:
             raise ValueError(f"tol must be >= 0, got {tol}")
-        slack = self._h + tol * np.maximum(self._row_norms(), 1.0 * (self._row_norms() <= _NORM_EPS))
+        slack = self._h + tol * np.maximum(self._row_norms(), 1.0 * (self._row_norms() <= NORM_EPS))
         ok = np.all(x @ self._H.T <= slack, axis=-1)
         return bool(ok) if x.ndim == 1 else ok
 
@@ -243,7 +243,7 @@ class Polytope:
         c = np.asarray(c, dtype=np.float64)
         if c.shape != (self.dim,):
             raise ValueError(f"c must have shape ({self.dim},), got {c.shape}")
-        _, val, x = _lp_max(c, self._H, self._h)
+        _, val, x = lp_max(c, self._H, self._h)
         return val, x
 
     def chebyshev_center(self) -> tuple[np.ndarray | None, float]:
@@ -255,14 +255,14 @@ class Polytope:
         """
         if "cheb" not in self._cache:
             norms = self._row_norms()
-            zero = norms <= _NORM_EPS
+            zero = norms <= NORM_EPS
             if np.any(self._h[zero] < 0):
                 self._cache["cheb"] = (None, -np.inf)
             else:
                 A = np.hstack([self._H[~zero], norms[~zero, None]])
                 c = np.zeros(self.dim + 1)
                 c[-1] = 1.0
-                status, val, z = _lp_max(c, A, self._h[~zero])
+                status, val, z = lp_max(c, A, self._h[~zero])
                 if status == "unbounded":
                     self._cache["cheb"] = (None, np.inf)
                 elif status == "optimal":
@@ -282,7 +282,7 @@ class Polytope:
     def is_empty(self) -> bool:
         """True when no point satisfies all inequalities (an LP feasibility check)."""
         if "empty" not in self._cache:
-            status, _, _ = _lp_max(np.zeros(self.dim), self._H, self._h)
+            status, _, _ = lp_max(np.zeros(self.dim), self._H, self._h)
             self._cache["empty"] = status == "infeasible"
         return self._cache["empty"]
 
@@ -300,7 +300,7 @@ class Polytope:
             else:
                 Hn = self.normalized().H
                 m = self.n_constraints
-                status, _, _ = _lp_max(np.zeros(m), np.zeros((0, m)), np.zeros(0),
+                status, _, _ = lp_max(np.zeros(m), np.zeros((0, m)), np.zeros(0),
                                        A_eq=Hn.T, b_eq=np.zeros(self.dim), bounds=(1.0, None))
                 self._cache["bounded"] = status == "optimal"
         return self._cache["bounded"]
@@ -334,7 +334,7 @@ class Polytope:
             raise ValueError(f"tol must be >= 0, got {tol}")
         d = self.dim
         norms = self._row_norms()
-        zero = norms <= _NORM_EPS
+        zero = norms <= NORM_EPS
         if np.any(self._h[zero] < -tol) or self.is_empty():
             return Polytope(np.zeros((1, d)), -np.ones(1))
         H = self._H[~zero] / norms[~zero, None]
@@ -351,7 +351,7 @@ class Polytope:
             keep_idx.append(members[np.argmin(h[members])])
         keep_idx = np.sort(np.asarray(keep_idx))
         H, h = H[keep_idx], h[keep_idx]
-        keep = _irredundant_mask(H, h, tol)
+        keep = irredundant_mask(H, h, tol)
         out = Polytope(H[keep], h[keep])
         logger.debug("remove_redundant: %d -> %d rows", self.n_constraints, out.n_constraints)
         return out
@@ -466,7 +466,7 @@ class Polytope:
             raise ValueError("the polytope is empty")
         d = self.dim
         norms = self._row_norms()
-        zero = norms <= _NORM_EPS
+        zero = norms <= NORM_EPS
         rows = np.flatnonzero(~zero)
         Hn = self._H[rows] / norms[rows, None]
         hn = self._h[rows] / norms[rows]
@@ -479,7 +479,7 @@ class Polytope:
             A = np.hstack([Hn, E])
             c = np.concatenate([np.zeros(d), np.ones(nc)])
             bounds = [(None, None)] * d + [(0.0, 1.0)] * nc
-            status, _, z = _lp_max(c, A, hn, bounds=bounds)
+            status, _, z = lp_max(c, A, hn, bounds=bounds)
             if status != "optimal":
                 raise RuntimeError(f"affine_hull: slack LP ended {status}")
             x_any = z[:d]
@@ -510,7 +510,7 @@ class Polytope:
             A = np.hstack([G[ok], gn[ok, None]])
             c = np.zeros(Z.shape[1] + 1)
             c[-1] = 1.0
-            status, _, z = _lp_max(c, A, q[ok])
+            status, _, z = lp_max(c, A, q[ok])
             if status == "optimal":
                 x0 = x_any + Z @ z[:-1]
         out = (x0, Z, eq)

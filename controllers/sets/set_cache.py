@@ -1,4 +1,4 @@
-"""Process-local cache of maximal admissible sets, by a hash of their exact inputs (private).
+"""Process-local cache of maximal admissible sets, by a hash of their exact inputs.
 
 :func:`controllers.sets.maximal_admissible_set` looks its inputs up here before it
 computes, so building MPC controllers for the same model and weights (a horizon sweep,

@@ -1,7 +1,7 @@
 """The exact catch test on the linear plant, and the scan over catch steps shared with the planner.
 
 For each catch step k (1..K) and each fixed fraction s of that step's segment, one
-:class:`~controllers.catch.program.CatchProgram` decides whether an admissible input
+:class:`~controllers.catch.linear.program.CatchProgram` decides whether an admissible input
 sequence brings the segment point within the radius. Feasibility is not monotone in k, so
 the scan goes through k (and s) in time order; the first feasible pair is the earliest
 catch. A cheap necessary condition prunes most pairs before any solve: the three axes of the
@@ -30,8 +30,8 @@ import numpy as np
 from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_step, segment_approach
 from ballcatch_env.rules import outside_failure_bound, rule_params
 
+from ..types import Catchability, Tightening
 from .program import CatchCost, CatchProgram, ProgramResult, check_rules, state_bounds
-from .types import Catchability, Tightening
 
 __all__ = ["SEGMENT_POINTS", "CatchScanner", "Found", "Rollout", "first_contact", "linear_catchability",
            "rollout", "scanner_for"]
@@ -133,7 +133,7 @@ class CatchScanner:
 
     def _reach_boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q(k, s) = M x0 + D U; under the input box alone each axis of q spans an interval."""
-        from controllers.mpc_qp import prediction_matrices
+        from controllers.qp import prediction_matrices
 
         m, K = self.model, self.max_steps
         Phi, Gamma = prediction_matrices(m.A, m.B, K)

@@ -22,7 +22,7 @@ import numpy as np
 from ballcatch_env import LinearModel
 
 if TYPE_CHECKING:
-    from .polytope import Polytope
+    from ..sets import Polytope
 
 __all__ = ["CondensedQP", "build_condensed_qp", "prediction_matrices", "soften"]
 

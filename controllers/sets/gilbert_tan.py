@@ -1,4 +1,4 @@
-"""Gilbert and Tan's iteration for the maximal output admissible set (the numerics, private).
+"""Gilbert and Tan's iteration for the maximal output admissible set (the numerics).
 
 The public entry point, with input checks and the cache, is
 :func:`controllers.sets.maximal_admissible_set`.
@@ -10,7 +10,7 @@ import logging
 
 import numpy as np
 
-from .polytope import _NORM_EPS, Polytope, _irredundant_mask, _lp_max
+from .polytope import NORM_EPS, Polytope, irredundant_mask, lp_max
 
 __all__ = ["MaximalAdmissibleSetError", "maximal_admissible_set_uncached"]
 
@@ -30,7 +30,7 @@ def maximal_admissible_set_uncached(A_K: np.ndarray, F: np.ndarray, g: np.ndarra
     """
     n = A_K.shape[0]
     norms = np.linalg.norm(F, axis=1)
-    zero = norms <= _NORM_EPS
+    zero = norms <= NORM_EPS
     if np.any(g[zero] < -tol):
         logger.info("maximal_admissible_set: a zero row with negative bound: the set is empty")
         return Polytope(np.zeros((1, n)), -np.ones(1)), 0
@@ -40,7 +40,7 @@ def maximal_admissible_set_uncached(A_K: np.ndarray, F: np.ndarray, g: np.ndarra
 
     H_rows, h_rows = [F], [g]
     H, h = F.copy(), g.copy()
-    if _lp_max(np.zeros(n), H, h)[0] == "infeasible":
+    if lp_max(np.zeros(n), H, h)[0] == "infeasible":
         logger.info("maximal_admissible_set: the constraints at t = 0 are infeasible")
         return Polytope(np.zeros((1, n)), -np.ones(1)), 0
 
@@ -58,7 +58,7 @@ def maximal_admissible_set_uncached(A_K: np.ndarray, F: np.ndarray, g: np.ndarra
         for i in np.flatnonzero(pending):
             c = C[i]
             cn = np.linalg.norm(c)
-            if cn <= _NORM_EPS:
+            if cn <= NORM_EPS:
                 if g[i] < -tol:  # 0 <= g_i < 0: nothing satisfies it
                     new_rows.append(c)
                     new_rhs.append(g[i])
@@ -69,7 +69,7 @@ def maximal_admissible_set_uncached(A_K: np.ndarray, F: np.ndarray, g: np.ndarra
             if max_lps is not None and n_lps >= max_lps:
                 logger.debug("maximal_admissible_set: gave up after %d LPs (k = %d)", n_lps, k)
                 return None, -2
-            status, val, x = _lp_max(c, H, h)
+            status, val, x = lp_max(c, H, h)
             n_lps += 1
             if status == "infeasible":
                 raise RuntimeError("maximal_admissible_set: P_k became infeasible (numerical trouble)")
@@ -101,7 +101,7 @@ def maximal_admissible_set_uncached(A_K: np.ndarray, F: np.ndarray, g: np.ndarra
             viol = H @ w - h
             viol[j] = -np.inf
             needed[j] = bool(np.all(viol <= slack_tol))
-    keep = _irredundant_mask(H, h, max(tol, 1e-12), needed=needed)
+    keep = irredundant_mask(H, h, max(tol, 1e-12), needed=needed)
     pruned = Polytope(H[keep], h[keep])
     logger.debug("maximal_admissible_set: k*=%d, %d rows -> %d after pruning (%d without LP), "
                  "%d LPs before pruning", k_star, len(h), pruned.n_constraints, int(needed.sum()), n_lps)

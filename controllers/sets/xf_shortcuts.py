@@ -1,4 +1,4 @@
-"""Cheap answers about the LQR loop's X_f without computing it in full (private; for the MPC).
+"""Cheap answers about the LQR loop's X_f without computing it in full (for the MPC).
 
 * :func:`terminal_set_is_flat` -- a proof by one LP that X_f has no interior (the
   physical preset's 0 <= f), so ``terminal="auto"`` needs no X_f.
@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .polytope import _NORM_EPS, _lp_max
-from .sets import TerminalSet, _check_model, _gain, _terminal_set, admissible_constraints
+from .mpc_sets import TerminalSet, admissible_constraints, budgeted_terminal_set, check_model, gain_matrix
+from .polytope import NORM_EPS, lp_max
 
 __all__ = ["terminal_set_is_flat", "terminal_set_within"]
 
@@ -36,12 +36,12 @@ def terminal_set_is_flat(model: Any, K: Any, max_steps: int = 512, tol: float = 
     tol : float
         Radius (in the unit box) below which the cone counts as flat.
     """
-    _check_model(model)
-    K = _gain(model, K)
+    check_model(model)
+    K = gain_matrix(model, K)
     A_K = np.asarray(model.A) + np.asarray(model.B) @ K
     F, g = admissible_constraints(model, K)
     norms = np.linalg.norm(F, axis=1)
-    zero = (norms > _NORM_EPS) & (np.abs(g) <= tol * norms)
+    zero = (norms > NORM_EPS) & (np.abs(g) <= tol * norms)
     if not zero.any():
         return False
     n = A_K.shape[0]
@@ -56,9 +56,9 @@ def terminal_set_is_flat(model: Any, K: Any, max_steps: int = 512, tol: float = 
         if t == min(T, max_steps):
             R = np.vstack(rows)
             rn = np.linalg.norm(R, axis=1)
-            R = R[rn > _NORM_EPS] / rn[rn > _NORM_EPS, None]
+            R = R[rn > NORM_EPS] / rn[rn > NORM_EPS, None]
             A_ub = np.vstack([np.hstack([R, np.ones((len(R), 1))]), box])
-            status, val, _ = _lp_max(radius, A_ub, np.concatenate([np.zeros(len(R)), np.ones(2 * n)]))
+            status, val, _ = lp_max(radius, A_ub, np.concatenate([np.zeros(len(R)), np.ones(2 * n)]))
             if status == "optimal" and val <= tol:
                 return True
             T *= 2
@@ -74,4 +74,4 @@ def terminal_set_within(model: Any, K: Any, max_lps: int, max_iter: int = 500,
     """
     if isinstance(max_lps, bool) or not isinstance(max_lps, (int, np.integer)) or max_lps < 0:
         raise ValueError(f"max_lps must be a non-negative int, got {max_lps!r}")
-    return _terminal_set(model, K, max_iter, tol, int(max_lps))
+    return budgeted_terminal_set(model, K, max_iter, tol, int(max_lps))

@@ -1,7 +1,7 @@
 """Catch planning on the linear plant, one replanning step at a time (the intercept controller's core).
 
-Each step solves the same catch programs as the ceiling (:mod:`controllers.catch.linear`),
-with a cost among the catching plans (:class:`~controllers.catch.program.CatchCost`: the
+Each step solves the same catch programs as the ceiling (:mod:`controllers.catch.linear.scan`),
+with a cost among the catching plans (:class:`~controllers.catch.linear.program.CatchCost`: the
 relative speed at contact, plus a small input weight):
 
 1. **Keep the catch.** With a catch planned at step k (fraction s), try (k - 1, s) first:
@@ -41,10 +41,10 @@ import numpy as np
 
 from ballcatch_env import LinearModel
 
-from .leveling import leveling_input
-from .linear import SEGMENT_POINTS, CatchScanner, Found, scanner_for
+from ..leveling import leveling_input
+from ..types import CatchChoice, CatchPlan, Tightening
 from .program import CatchCost, ProgramResult, check_rules
-from .types import CatchChoice, CatchPlan, Tightening
+from .scan import SEGMENT_POINTS, CatchScanner, Found, scanner_for
 
 __all__ = ["SELECTIONS", "LinearCatchPlanner"]
 
@@ -71,7 +71,7 @@ class LinearCatchPlanner:
     rules : {"eq15", "free"}
         The state constraints plans keep (the paper's eq. 15 by default).
     segment_points : int
-        Fixed points per step's segment (see :mod:`controllers.catch.linear`).
+        Fixed points per step's segment (see :mod:`controllers.catch.linear.scan`).
     cost : CatchCost, optional
         Objective among catching plans; ``CatchCost()`` by default.
     selection : {"earliest", "cheapest"}

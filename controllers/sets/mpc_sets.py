@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _set_cache
-from ._gilbert_tan import MaximalAdmissibleSetError, maximal_admissible_set_uncached
-from .polytope import Polytope, _lp_max
+from . import set_cache
+from .gilbert_tan import MaximalAdmissibleSetError, maximal_admissible_set_uncached
+from .polytope import Polytope, lp_max
 
 __all__ = [
     "controllability_rank",
@@ -52,14 +52,14 @@ def _matrix(name: str, a: Any, shape: tuple[int | None, int | None] | None = Non
     return arr
 
 
-def _check_model(model: Any) -> None:
+def check_model(model: Any) -> None:
     for attr in ("A", "B", "u_min", "u_max", "x_min", "x_max"):
         if not hasattr(model, attr):
             raise TypeError(f"model must be a LinearModel (missing attribute {attr!r}), "
                             f"got {type(model).__name__}")
 
 
-def _gain(model: Any, K: Any) -> np.ndarray:
+def gain_matrix(model: Any, K: Any) -> np.ndarray:
     if hasattr(K, "K") and not isinstance(K, np.ndarray):  # an LQRController
         K = K.K
     n, m = np.shape(model.A)[0], np.shape(model.B)[1]
@@ -106,8 +106,8 @@ def admissible_constraints(model: Any, K: Any) -> tuple[np.ndarray, np.ndarray]:
         K_j x <= u_max_j, -K_j x <= -u_min_j for the finite input bounds.
     g : ndarray (s,)
     """
-    _check_model(model)
-    K = _gain(model, K)
+    check_model(model)
+    K = gain_matrix(model, K)
     n = K.shape[1]
     eye = np.eye(n)
     rows, rhs = [], []
@@ -167,8 +167,8 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
     Notes
     -----
     Converged results are cached in this process by a hash of (A_K, F, g, max_iter,
-    tol): the same inputs again return the same set at once (the private
-    ``controllers._set_cache``; ``clear_admissible_sets()`` there forgets them).
+    tol): the same inputs again return the same set at once (the
+    ``controllers.sets.set_cache``; ``clear_admissible_sets()`` there forgets them).
     """
     A_K = _matrix("A_K", A_K, (None, None))
     n = A_K.shape[0]
@@ -180,14 +180,14 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         raise ValueError(f"max_iter must be a non-negative int, got {max_iter!r}")
     if tol < 0:
         raise ValueError(f"tol must be >= 0, got {tol}")
-    key = _set_cache.cache_key(A_K, F, g, int(max_iter), float(tol))
-    hit = _set_cache.lookup(key)
+    key = set_cache.cache_key(A_K, F, g, int(max_iter), float(tol))
+    hit = set_cache.lookup(key)
     if hit is not None:
         return Polytope(hit[0], hit[1]), hit[2]
     P, k_star = maximal_admissible_set_uncached(A_K, F, g, int(max_iter), float(tol), raise_on_failure,
                                                 max_lps)
     if k_star >= 0:
-        _set_cache.store(key, P.H, P.h, k_star)
+        set_cache.store(key, P.H, P.h, k_star)
     return P, k_star
 
 
@@ -256,12 +256,13 @@ def terminal_set(model: Any, K: Any, max_iter: int = 500, tol: float = 1e-9) -> 
     >>> xf.has_interior()
     True
     """
-    return _terminal_set(model, K, max_iter, tol, None)
+    return budgeted_terminal_set(model, K, max_iter, tol, None)
 
 
-def _terminal_set(model: Any, K: Any, max_iter: int, tol: float, max_lps: int | None) -> TerminalSet | None:
-    _check_model(model)
-    K = _gain(model, K)
+def budgeted_terminal_set(model: Any, K: Any, max_iter: int, tol: float,
+                          max_lps: int | None) -> TerminalSet | None:
+    check_model(model)
+    K = gain_matrix(model, K)
     t0 = time.perf_counter()
     A_K = np.asarray(model.A) + np.asarray(model.B) @ K
     F, g = admissible_constraints(model, K)
@@ -319,7 +320,7 @@ def feasible_set_lifted(model: Any, K_or_terminal: Any, N: int, constrain_x0: bo
     -------
     Polytope of dimension n + m N (x0 first, then u_0, u_1, ...).
     """
-    _check_model(model)
+    check_model(model)
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
         raise ValueError(f"N must be an int >= 1, got {N!r}")
     N = int(N)
@@ -387,7 +388,7 @@ def feasible_set_samples(model: Any, terminal: Any, N: int, samples: Any,
     feasible = np.zeros(len(X), dtype=bool)
     zero_c = np.zeros(Hu.shape[1])
     for s, x0 in enumerate(X):
-        status, _, _ = _lp_max(zero_c, Hu, lifted.h - Hx @ x0)
+        status, _, _ = lp_max(zero_c, Hu, lifted.h - Hx @ x0)
         feasible[s] = status == "optimal"
     return X, feasible
 

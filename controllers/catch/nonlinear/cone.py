@@ -6,7 +6,7 @@ Why every catch the env can count lies in the relaxation
    linearly between its samples; from the start angles, the rate bound and the angle
    bound at the samples (eq. 15's tilt + the env's tolerance, or the failure bound under
    ``"free"``) every RK4 stage of step j sees angles in a box B_j
-   (:func:`~controllers.catch.thrust_set.angle_intervals`). Every stage acceleration
+   (:func:`~controllers.catch.nonlinear.thrust_set.angle_intervals`). Every stage acceleration
    f d(theta, phi) then lies in the convex set C_j of :mod:`.thrust_set` (a ball and six
    supporting halfspaces; the exact convex hull for the level-start boxes).
 2. Dynamics. An RK4 sub-step of length h with stage accelerations a1, a_m, a_m, a4
@@ -54,9 +54,9 @@ import numpy as np
 from ballcatch_env import BallCatchConfig
 from ballcatch_env.env import VIOLATION_TOL
 
-from ..base import as_states
+from ...base import as_states
+from ..types import RULE_SETS, Catchability
 from .pointmass import PointMassProgram, StepLimits
-from .types import RULE_SETS, Catchability
 
 __all__ = ["ConeRelaxation", "cone_catchable"]
 

@@ -47,7 +47,7 @@ import scipy.sparse as sp
 
 from ballcatch_env import LinearModel
 
-from .types import RULE_SETS, Tightening
+from ..types import RULE_SETS, Tightening
 
 __all__ = ["CatchCost", "CatchProgram", "ProgramResult", "RADIUS_MARGIN", "check_rules", "state_bounds"]
 

@@ -4,7 +4,7 @@ Design (the thrust-cone point-mass plan of powered-descent guidance, plus an att
 -------------------------------------------------------------------------------------------
 - Plan. For a catch step k (1 <= k <= steps left) one SOCP over the relative point mass:
   x(j+1) = (p + dt v + dt^2/2 a_j, v + dt a_j), each a_j in the convex hull of the
-  thrusts f d(theta, phi) (:mod:`controllers.catch.thrust_set`) over the *attitude box
+  thrusts f d(theta, phi) (:mod:`controllers.catch.nonlinear.thrust_set`) over the *attitude box
   step j can reach*: the mid-step angles reachable from the current angles at the rate
   bound, within eq. 15's tilt. So the plan knows that the tilt changes only
   body_rate_max * dt per step. Eq. 15's |vx|, |vy| <= v_max (with a margin) hold at
@@ -41,12 +41,12 @@ import numpy as np
 from ballcatch_env.dynamics import nonlinear_step
 from ballcatch_env.model import LinearModel
 
-from .base import as_states
-from .catch.leveling import leveling_input
-from .catch.pointmass import StepLimits
-from .catch.socp import ProgramBuilder
-from .catch.thrust_set import box_normals, set_rhs
-from .catch.types import CatchChoice, CatchPlan, Tightening
+from ...base import as_states
+from ..leveling import leveling_input
+from ..types import CatchChoice, CatchPlan, Tightening
+from .pointmass import StepLimits
+from .socp import ProgramBuilder
+from .thrust_set import box_normals, set_rhs
 
 __all__ = ["NonlinearCatchPlanner"]
 

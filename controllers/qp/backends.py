@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .mpc_qp import CondensedQP
+from .condensed import CondensedQP
 
 __all__ = ["QPResult", "ClarabelQP", "DaqpQP", "make_backend", "BACKENDS"]
 
