@@ -10,7 +10,8 @@ import logging
 
 import numpy as np
 
-from .polytope import NORM_EPS, Polytope, irredundant_mask, lp_max
+from .lp import NORM_EPS, irredundant_mask, lp_max
+from .polytope import Polytope
 
 __all__ = ["MaximalAdmissibleSetError", "maximal_admissible_set_uncached"]
 

@@ -22,7 +22,8 @@ import numpy as np
 
 from . import set_cache
 from .gilbert_tan import MaximalAdmissibleSetError, maximal_admissible_set_uncached
-from .polytope import Polytope, lp_max
+from .lp import lp_max
+from .polytope import Polytope
 
 __all__ = [
     "controllability_rank",

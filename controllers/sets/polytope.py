@@ -12,118 +12,20 @@ import logging
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linprog
+
+from .lp import NORM_EPS, irredundant_mask, lp_max
+from .polygon import convex_hull_2d, projected_polygon
+from .sampling import affine_hull, as_rng, hit_and_run
 
 __all__ = ["Polytope", "convex_hull_2d"]
 
 logger = logging.getLogger(__name__)
-
-NORM_EPS = 1e-12  # rows with a smaller norm count as zero rows
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=np.float64)
     a.setflags(write=False)
     return a
-
-
-def _as_rng(rng: Any) -> np.random.Generator:
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if rng is None or isinstance(rng, (int, np.integer)):
-        return np.random.default_rng(rng)
-    raise TypeError(f"rng must be None, an int seed or a numpy Generator, got {type(rng).__name__}")
-
-
-def lp_max(c: np.ndarray, A_ub: np.ndarray, b_ub: np.ndarray,
-            A_eq: np.ndarray | None = None, b_eq: np.ndarray | None = None,
-            bounds: Any = (None, None)) -> tuple[str, float, np.ndarray | None]:
-    """max c'x s.t. A_ub x <= b_ub (and A_eq x = b_eq); free variables by default.
-
-    Returns (status, value, x) with status one of "optimal", "infeasible", "unbounded".
-    """
-    c = np.asarray(c, dtype=np.float64)
-    if A_ub.shape[0] == 0:
-        A_ub, b_ub = None, None
-    res = linprog(-c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    if res.status == 2 and "unbounded" in str(res.message).lower():
-        # HiGHS' presolve may not tell infeasible from unbounded; solve without it.
-        res = linprog(-c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs",
-                      options={"presolve": False})
-    if res.status == 4:
-        # Numerical difficulties: HiGHS' dual simplex can end "Unknown" on degenerate
-        # LPs (e.g. remove_redundant on rows with scaled duplicates); its IPM solves them.
-        res = linprog(-c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm")
-    if res.status == 0:
-        return "optimal", float(-res.fun), np.asarray(res.x)
-    if res.status == 2:
-        return "infeasible", -np.inf, None
-    if res.status == 3:
-        return "unbounded", np.inf, None
-    raise RuntimeError(f"linprog (highs) failed: status {res.status}, {res.message}")
-
-
-def irredundant_mask(H: np.ndarray, h: np.ndarray, tol: float,
-                      needed: np.ndarray | None = None) -> np.ndarray:
-    """Mask of the rows to keep so that {H x <= h} is unchanged and no kept row is redundant.
-
-    Rows flagged in ``needed`` are known to be irredundant (e.g. from a witness point)
-    and get no LP. Each other row is dropped when the LP max H_i x over the rows still
-    kept stays within ``tol`` of h_i (rows should be unit-norm, so tol is a distance);
-    loosest rows are tried first.
-    """
-    keep = np.ones(len(h), dtype=bool)
-    needed = np.zeros(len(h), dtype=bool) if needed is None else np.asarray(needed, dtype=bool)
-    for i in np.argsort(-h):
-        if needed[i]:
-            continue
-        keep[i] = False
-        # Cap the objective row itself so the LP stays bounded.
-        A = np.vstack([H[keep], H[i]])
-        b = np.concatenate([h[keep], [h[i] + 1.0]])
-        status, val, _ = lp_max(H[i], A, b)
-        if status == "infeasible" or val > h[i] + tol:  # infeasible: numerically empty, keep
-            keep[i] = True
-    return keep
-
-
-def convex_hull_2d(points: np.ndarray, tol: float = 0.0) -> np.ndarray:
-    """Indices of the convex hull vertices of 2-D ``points`` in counterclockwise order.
-
-    Monotone-chain construction; collinear and duplicate points are dropped (``tol``
-    bounds the cross product treated as zero, in squared length units). Returns one
-    index for a single point and two for a segment.
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"points must have shape (n, 2), got {pts.shape}")
-    if len(pts) == 0:
-        return np.zeros(0, dtype=int)
-    order = np.lexsort((pts[:, 1], pts[:, 0]))
-
-    def cross(o: int, a: int, b: int) -> float:
-        return float((pts[a, 0] - pts[o, 0]) * (pts[b, 1] - pts[o, 1])
-                     - (pts[a, 1] - pts[o, 1]) * (pts[b, 0] - pts[o, 0]))
-
-    def chain(idx: np.ndarray) -> list[int]:
-        out: list[int] = []
-        for p in idx:
-            while len(out) >= 2 and cross(out[-2], out[-1], p) <= tol:
-                out.pop()
-            out.append(int(p))
-        return out
-
-    lower = chain(order)
-    upper = chain(order[::-1])
-    hull = lower[:-1] + upper[:-1]
-    if not hull:  # all points coincide
-        return np.array([order[0]], dtype=int)
-    # Merge coincident vertices (monotone chain can keep a duplicate of a point).
-    uniq: list[int] = []
-    for i in hull:
-        if not any(np.allclose(pts[i], pts[j], rtol=0, atol=np.sqrt(max(tol, 0.0)) + 1e-15) for j in uniq):
-            uniq.append(i)
-    return np.array(uniq, dtype=int)
 
 
 class Polytope:
@@ -387,60 +289,7 @@ class Polytope:
         ValueError
             For bad dims, an empty polytope, or a projection unbounded in some direction.
         """
-        if (not isinstance(dims, (tuple, list, np.ndarray)) or len(dims) != 2
-                or not all(isinstance(k, (int, np.integer)) for k in dims)):
-            raise TypeError(f"dims must be a pair of ints, got {dims!r}")
-        i, j = (int(k) for k in dims)
-        if not (0 <= i < self.dim and 0 <= j < self.dim) or i == j:
-            raise ValueError(f"dims must be two distinct coordinates in [0, {self.dim}), got {dims!r}")
-        if self.is_empty():
-            raise ValueError("cannot project an empty polytope")
-        n_lps = 0
-
-        def support2(direction: np.ndarray) -> np.ndarray:
-            nonlocal n_lps
-            n_lps += 1
-            if n_lps > max_lps:
-                raise RuntimeError(f"project: more than max_lps={max_lps} LPs; raise tol or max_lps")
-            c = np.zeros(self.dim)
-            c[i], c[j] = direction
-            val, x = self.support(c)
-            if x is None:
-                raise ValueError(f"the projection onto {dims} is unbounded (direction {direction})")
-            return np.array([x[i], x[j]])
-
-        angles = np.arange(8) * (np.pi / 4)
-        pts = [support2(np.array([np.cos(a), np.sin(a)])) for a in angles]
-        P = np.array(pts)
-        scale = max(1.0, float(np.ptp(P, axis=0).max()))
-        eps = tol * scale
-        confirmed: set[tuple[int, int]] = set()
-        hull = convex_hull_2d(P, tol=(1e-12 * scale) ** 2)
-        while True:
-            if len(hull) == 1:
-                break
-            moved = False
-            for k in range(len(hull)):
-                a, b = int(hull[k]), int(hull[(k + 1) % len(hull)])
-                if (a, b) in confirmed:
-                    continue
-                e = P[b] - P[a]
-                length = float(np.hypot(*e))
-                if length <= eps:
-                    confirmed.add((a, b))
-                    continue
-                normal = np.array([e[1], -e[0]]) / length
-                p = support2(normal)
-                if normal @ p > normal @ P[a] + eps:
-                    P = np.vstack([P, p])
-                    moved = True
-                else:
-                    confirmed.add((a, b))
-            if not moved:
-                break
-            hull = convex_hull_2d(P, tol=(1e-12 * scale) ** 2)
-        logger.debug("project %s: %d vertices from %d LPs", dims, len(hull), n_lps)
-        return P[hull].copy()
+        return projected_polygon(self, dims, tol, max_lps)
 
     # ------------------------------------------------------------------ sampling
     def affine_hull(self, tol: float = 1e-7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -464,56 +313,7 @@ class Polytope:
             return self._cache[key]
         if self.is_empty():
             raise ValueError("the polytope is empty")
-        d = self.dim
-        norms = self._row_norms()
-        zero = norms <= NORM_EPS
-        rows = np.flatnonzero(~zero)
-        Hn = self._H[rows] / norms[rows, None]
-        hn = self._h[rows] / norms[rows]
-        cand = np.ones(len(rows), dtype=bool)
-        x_any = None
-        while cand.any():
-            nc = int(cand.sum())
-            E = np.zeros((len(rows), nc))
-            E[np.flatnonzero(cand), np.arange(nc)] = 1.0
-            A = np.hstack([Hn, E])
-            c = np.concatenate([np.zeros(d), np.ones(nc)])
-            bounds = [(None, None)] * d + [(0.0, 1.0)] * nc
-            status, _, z = lp_max(c, A, hn, bounds=bounds)
-            if status != "optimal":
-                raise RuntimeError(f"affine_hull: slack LP ended {status}")
-            x_any = z[:d]
-            s = z[d:]
-            strict = s > tol
-            if not strict.any():
-                break
-            idx = np.flatnonzero(cand)
-            cand[idx[strict]] = False
-        eq = rows[cand]
-        if x_any is None:  # no nonzero rows at all
-            x_any = np.zeros(d)
-        if len(eq):
-            HE = self._H[eq] / norms[eq, None]
-            _, sv, vt = np.linalg.svd(HE)
-            rank = int(np.sum(sv > 1e-9))
-            Z = vt[rank:].T
-        else:
-            Z = np.eye(d)
-        # Chebyshev center inside the affine hull: x = x_any + Z y.
-        strict_rows = rows[~cand]
-        x0 = x_any
-        if Z.shape[1] and len(strict_rows):
-            G = self._H[strict_rows] @ Z
-            q = self._h[strict_rows] - self._H[strict_rows] @ x_any
-            gn = np.linalg.norm(G, axis=1)
-            ok = gn > 1e-9 * norms[strict_rows]
-            A = np.hstack([G[ok], gn[ok, None]])
-            c = np.zeros(Z.shape[1] + 1)
-            c[-1] = 1.0
-            status, _, z = lp_max(c, A, q[ok])
-            if status == "optimal":
-                x0 = x_any + Z @ z[:-1]
-        out = (x0, Z, eq)
+        out = affine_hull(self._H, self._h, tol)
         self._cache[key] = out
         return out
 
@@ -552,7 +352,7 @@ class Polytope:
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n must be a non-negative int, got {n!r}")
-        gen = _as_rng(rng)
+        gen = as_rng(rng)
         if self.is_empty():
             raise ValueError("cannot sample an empty polytope")
         if not self.is_bounded():
@@ -571,30 +371,7 @@ class Polytope:
         reduced = Polytope(G, q)
         lo, hi = reduced.bounding_box()
         width = np.maximum(hi - lo, 1e-12)
-        burn_in = 30 * r if burn_in is None else int(burn_in)
-        thin = max(1, r if thin is None else int(thin))
-        n_chains = min(n, 64) if n_chains is None else max(1, int(n_chains))
-        y = np.zeros((n_chains, r))
-        per_chain = -(-n // n_chains)
-        out = np.empty((n_chains * per_chain, r))
-        filled = 0
-        total = burn_in + per_chain * thin
-        for step in range(1, total + 1):
-            u = gen.standard_normal((n_chains, r)) * width
-            a = u @ G.T  # (chains, m)
-            s = np.maximum(q - y @ G.T, 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                ratio = s / a
-            t_hi = np.min(np.where(a > 0, ratio, np.inf), axis=1)
-            t_lo = np.max(np.where(a < 0, ratio, -np.inf), axis=1)
-            t = t_lo + (t_hi - t_lo) * gen.random(n_chains)
-            y = y + t[:, None] * u
-            if step > burn_in and (step - burn_in) % thin == 0:
-                out[filled:filled + n_chains] = y
-                filled += n_chains
-        pts = x0 + out[:filled] @ Z.T
-        idx = gen.permutation(filled)[:n]
-        return pts[idx]
+        return hit_and_run(G, q, width, x0, Z, n, gen, burn_in, thin, n_chains)
 
     # ------------------------------------------------------------------ printing
     def __repr__(self) -> str:

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from .lp import NORM_EPS, lp_max
 from .mpc_sets import TerminalSet, admissible_constraints, budgeted_terminal_set, check_model, gain_matrix
-from .polytope import NORM_EPS, lp_max
 
 __all__ = ["terminal_set_is_flat", "terminal_set_within"]
 
