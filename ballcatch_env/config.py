@@ -130,8 +130,10 @@ class BallCatchConfig:
         to the wind per axis, updated per control step, acting through both drags.
     randomize : mapping
         Field -> (low, high), drawn uniformly per episode from the env's seeded rng
-        (:data:`.world.RANDOMIZABLE` fields); ``info["world"]`` on reset reports the
-        episode's true values. Stored as a sorted tuple of (field, low, high).
+        (:data:`.world.RANDOMIZABLE` fields: the numeric ones, the wind per component
+        ``wind_x``, ``wind_y``, ``wind_z``; ``latency`` and ``input_delay`` uniformly among
+        the multiples of the plant sub-step within the range); ``info["world"]`` on reset
+        reports the episode's true values. Stored as a sorted tuple of (field, low, high).
     observe_time : bool
         Append the time left in the episode (s) to the observation, which then has 9
         entries (the 8 states, then the clock; bounds [0, episode length]). The episode

@@ -174,8 +174,11 @@ class BallCatchEnv(gym.Env):
     "onboard"), ``position_noise_std``, ``velocity_noise_std``, ``attitude_noise_std``,
     ``latency``, ``ball_drag``, ``thrust_gain``, ``actuator_tau``, ``input_delay``,
     ``quad_drag``, ``wind``, ``gust_std``, ``gust_tau`` and ``randomize`` add sensing noise
-    and latency, air drag, actuator errors and wind to both plants (docs/world.md). The
-    ball's absolute velocity is then hidden state; ``model`` stays the ideal world's.
+    and latency, air drag, actuator errors and wind to both plants (docs/world.md).
+    ``randomize`` draws any of the numeric ones per episode (the wind per component,
+    ``wind_x``, ``wind_y``, ``wind_z``; latency and input delay among the multiples of the
+    plant sub-step within their range). The ball's absolute velocity is then hidden state;
+    ``model`` stays the ideal world's.
 
     ## Reward
     Per step, with x the state after the step:

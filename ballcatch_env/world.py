@@ -11,7 +11,8 @@ what is decided before an episode runs:
   sources in docs/world.md);
 - :func:`resolve_world`: a preset's values under the explicitly given fields, validated;
 - :data:`ROW` and :func:`base_row`: the per-episode true parameters as one float row, the
-  layout the compiled loops read (:data:`RANDOMIZABLE` entries of it drawn per episode).
+  layout the compiled loops read (:data:`RANDOMIZABLE` entries of it drawn per episode,
+  latency and input delay on the plant's sub-step grid, :func:`substep_grid`).
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["WORLD_DEFAULTS", "WORLD_PRESETS", "WORLD_FIELDS", "RANDOMIZABLE", "ROW", "WORLD_NAMES",
-           "resolve_world", "world_active", "base_row", "substep", "steps_of", "MAX_HISTORY"]
+__all__ = ["WORLD_DEFAULTS", "WORLD_PRESETS", "WORLD_FIELDS", "RANDOMIZABLE", "ON_SUBSTEPS", "ROW",
+           "WORLD_NAMES", "resolve_world", "world_active", "base_row", "substep", "steps_of",
+           "substep_grid", "field_of", "MAX_HISTORY"]
 
 #: The ideal value of every world field (what ``world="ideal"`` gives).
 WORLD_DEFAULTS: dict[str, Any] = {
@@ -54,11 +56,14 @@ WORLD_NAMES = tuple(WORLD_PRESETS)
 #: Layout of the per-episode row of true parameters (``wind`` is three entries).
 ROW = ("position_noise_std", "velocity_noise_std", "attitude_noise_std", "ball_drag",
        "thrust_gain", "actuator_tau", "quad_drag", "wind_x", "wind_y", "wind_z", "gust_std",
-       "gust_tau")
-#: Fields ``randomize`` may draw per episode (latency and input delay fix buffer sizes,
-#: the wind is a vector: they cannot vary).
-RANDOMIZABLE = ("position_noise_std", "velocity_noise_std", "attitude_noise_std", "ball_drag",
-                "thrust_gain", "actuator_tau", "quad_drag", "gust_std", "gust_tau")
+       "gust_tau", "latency", "input_delay")
+#: Entries of :data:`ROW` that ``randomize`` may draw per episode: every one (the wind per
+#: component, ``wind_x``, ``wind_y``, ``wind_z``).
+RANDOMIZABLE = ROW
+#: Randomizable fields on the plant's sub-step grid: drawn uniformly among the multiples of
+#: the sub-step h within [low, high] (:func:`substep_grid`), so a draw is always a whole
+#: number of sub-steps.
+ON_SUBSTEPS = ("latency", "input_delay")
 #: At most this many plant sub-steps of latency or of input delay.
 MAX_HISTORY = 1000
 _NON_NEGATIVE = ("position_noise_std", "velocity_noise_std", "attitude_noise_std", "latency",
@@ -104,7 +109,7 @@ def _randomize(value: Any) -> tuple[tuple[str, float, float], ...]:
         name = item[0]
         if name not in RANDOMIZABLE:
             raise ValueError(f"randomize: {name!r} cannot vary per episode; fields that can: "
-                             f"{RANDOMIZABLE}")
+                             f"{RANDOMIZABLE} (the wind per component)")
         if len(item) != 3:
             raise TypeError(f"randomize[{name!r}] must be a (low, high) pair, got {item[1:]!r}")
         low, high = _number(f"randomize[{name!r}]", item[1]), _number(f"randomize[{name!r}]", item[2])
@@ -134,6 +139,28 @@ def steps_of(name: str, value: float, h: float) -> int:
     return int(k)
 
 
+def field_of(entry: str) -> str:
+    """The config field a :data:`ROW` entry belongs to (``wind_x`` -> ``wind``)."""
+    return "wind" if entry.startswith("wind_") else entry
+
+
+def substep_grid(name: str, low: float, high: float, h: float) -> tuple[int, int]:
+    """The sub-step counts (k_lo, k_hi) whose multiples of h lie in [low, high] (s).
+
+    A draw of ``name`` from ``randomize`` is k h with k uniform on k_lo..k_hi. ValueError
+    naming the field where no multiple of h lies in the range or k_hi exceeds
+    :data:`MAX_HISTORY`.
+    """
+    k_lo, k_hi = math.ceil(low / h - 1e-9), math.floor(high / h + 1e-9)
+    if k_lo > k_hi:
+        raise ValueError(f"randomize[{name!r}] = ({low}, {high}) s holds no multiple of the plant "
+                         f"sub-step dt / plant_substeps = {h:g} s")
+    if k_hi > MAX_HISTORY:
+        raise ValueError(f"randomize[{name!r}] high ({high} s) is {k_hi} plant sub-steps; at most "
+                         f"{MAX_HISTORY}")
+    return k_lo, k_hi
+
+
 def resolve_world(world: str, given: Mapping[str, Any], dt: float, substeps: int) -> dict[str, Any]:
     """Every world field's value: the preset ``world``'s, under those ``given`` (not None).
 
@@ -158,10 +185,13 @@ def resolve_world(world: str, given: Mapping[str, Any], dt: float, substeps: int
             out[name] = _number(name, v)
             _check_value(name, out[name])
     if "randomize" not in explicit:
-        out["randomize"] = tuple(r for r in out["randomize"] if r[0] not in explicit)
+        out["randomize"] = tuple(r for r in out["randomize"] if field_of(r[0]) not in explicit)
     h = substep(dt, substeps)
-    for name in ("latency", "input_delay"):
+    for name in ON_SUBSTEPS:
         steps_of(name, out[name], h)
+    for name, low, high in out["randomize"]:
+        if name in ON_SUBSTEPS:
+            substep_grid(name, low, high, h)
     return out
 
 

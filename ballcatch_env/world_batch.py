@@ -15,7 +15,7 @@ import numpy as np
 
 from .config import BallCatchConfig
 from .rules import IC_BLOCK, RuleParams, contact_bound
-from .world import RANDOMIZABLE, ROW, base_row, steps_of, substep
+from .world import ON_SUBSTEPS, ROW, WORLD_FIELDS, base_row, steps_of, substep, substep_grid
 from .world_kernels import world_loops
 from .world_plant import N_WS
 
@@ -31,8 +31,8 @@ class WorldParams(NamedTuple):
     radius: float
     contact_d2: float
     substeps: int
-    lat: int  # latency in sub-steps
-    delay: int  # input delay in sub-steps
+    lat: int  # the largest latency in sub-steps (the history's length - 1)
+    delay: int  # the largest input delay in sub-steps
     lagged: bool  # some episode may have actuator_tau > 0
     filtered: bool  # lagged or delayed: the applied inputs differ from the command
     noisy: bool  # some channel may have noise
@@ -46,11 +46,18 @@ def _may_be_positive(config: BallCatchConfig, name: str) -> bool:
     return getattr(config, name) > 0 or high > 0
 
 
+def _most_steps(config: BallCatchConfig, name: str, h: float) -> int:
+    """The largest value of ``name`` (latency or input delay) any episode has, in sub-steps."""
+    if name in config.randomize_ranges:
+        return substep_grid(name, *config.randomize_ranges[name], h)[1]
+    return steps_of(name, getattr(config, name), h)
+
+
 def world_params(config: BallCatchConfig) -> WorldParams:
     """The :class:`WorldParams` of ``config``."""
     c = config
     h = substep(c.dt, c.plant_substeps)
-    lat, delay = steps_of("latency", c.latency, h), steps_of("input_delay", c.input_delay, h)
+    lat, delay = _most_steps(c, "latency", h), _most_steps(c, "input_delay", h)
     lagged = _may_be_positive(c, "actuator_tau")
     noisy = c.obs_noise_std > 0 or any(_may_be_positive(c, k) for k in
                                        ("position_noise_std", "velocity_noise_std", "attitude_noise_std"))
@@ -86,10 +93,14 @@ class WorldBatch:
         self.hist = np.zeros((n, w.lat + 1, 8))
         self.queue = np.zeros((n, w.delay + w.substeps + 1, 3))  # see world_kernels' rerun
         rnd = config.randomize
-        self._base = base_row({k: getattr(config, k) for k in (*RANDOMIZABLE, "wind")})
+        self._base = base_row({k: getattr(config, k) for k in WORLD_FIELDS})
         self._ridx = np.array([ROW.index(name) for name, _, _ in rnd], dtype=np.int64)
-        self._rlo = np.array([lo for _, lo, _ in rnd], dtype=np.float64)
-        self._rhi = np.array([hi for _, _, hi in rnd], dtype=np.float64)
+        # Continuous entries: low and high (s); those on the sub-step grid: its counts and h.
+        grid = [substep_grid(name, lo, hi, w.h) if name in ON_SUBSTEPS else (lo, hi)
+                for name, lo, hi in rnd]
+        self._rlo = np.array([float(g[0]) for g in grid], dtype=np.float64)
+        self._rhi = np.array([float(g[1]) for g in grid], dtype=np.float64)
+        self._rgrid = np.array([w.h if name in ON_SUBSTEPS else 0.0 for name, _, _ in rnd])
         self._wblocks = np.zeros((n, IC_BLOCK, max(1, len(rnd))))
         self._sblocks = np.zeros((n, IC_BLOCK, 4), dtype=np.int64)
         self._lo = np.asarray(obs_low, dtype=np.float64)
@@ -109,7 +120,7 @@ class WorldBatch:
         """Start the world of the sub-envs ``done`` (after :func:`.kernels.reset_batch`)."""
         self._loops.reset(self.params, done, pos, x, obs, self.ws, self.rs, self.hist, self.queue,
                                 self._base, self._wblocks, self._sblocks, self._ridx, self._rlo,
-                                self._rhi, self._lo, self._hi)
+                                self._rhi, self._rgrid, self._lo, self._hi)
 
     def step(self, p: RuleParams, x: np.ndarray, a: np.ndarray, live: np.ndarray, steps: np.ndarray,
              violations: np.ndarray, max_steps: int, x_new: np.ndarray, obs: np.ndarray,
@@ -131,10 +142,11 @@ class WorldBatch:
 
     def true_arrays(self, mask: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`true_values` of every sub-env as arrays with gymnasium's ``_key`` masks."""
+        cols = self.ws[:, :len(ROW)].T.copy()  # one pass over the rows; each column contiguous
         out: dict[str, np.ndarray] = {}
         for j, k in enumerate(ROW):
             if not k.startswith("wind"):
-                out[k], out["_" + k] = self.ws[:, j].copy(), mask.copy()
+                out[k], out["_" + k] = cols[j], mask.copy()
         w0 = ROW.index("wind_x")
-        out["wind"], out["_wind"] = self.ws[:, w0:w0 + 3].copy(), mask.copy()
+        out["wind"], out["_wind"] = cols[w0:w0 + 3].T, mask.copy()
         return out

@@ -54,6 +54,7 @@ from .world_plant import (
     linear_world_plant,
     nonlinear_world_plant,
     observe_into,
+    on_grid,
     rk4_world_substep,
     uniform32,
     world_derived,
@@ -130,7 +131,7 @@ def _observe_batch(w, live_idx, c0, S, x_new, obs, ws, rs, hist, lo, hi):  # pra
                     hist[i, 0, q] = x_new[i, q]
             if w.gusty:
                 gust_update(ws, i, Z[0, j], Z[1, j], Z[2, j])
-            observe_into(i, c0[i] + S, w.lat, ws, hist, w.noisy, lo, hi, obs, Z, j, q0)
+            observe_into(i, c0[i] + S, ws, hist, w.noisy, lo, hi, obs, Z, j, q0)
 
 
 def _nonlinear_world_batch(p, w, live_idx, x, a, steps, violations, max_steps, x_new, obs, fo, bo,
@@ -166,7 +167,7 @@ def _nonlinear_world_batch(p, w, live_idx, x, a, steps, violations, max_steps, x
                 for j in range(m):
                     i = idx[j]
                     if w.filtered:
-                        uf, uw, up = applied_inputs(i, steps[i] * nsub + k, w.delay, w.lagged, ws, queue,
+                        uf, uw, up = applied_inputs(i, steps[i] * nsub + k, w.lagged, ws, queue,
                                                     S[_CMD, j], S[_CMD + 1, j], S[_CMD + 2, j])
                     else:
                         uf, uw, up = S[_CMD, j], S[_CMD + 1, j], S[_CMD + 2, j]
@@ -208,11 +209,12 @@ def _nonlinear_world_batch(p, w, live_idx, x, a, steps, violations, max_steps, x
 
 
 def world_reset_batch(w, done, pos, x, obs, ws, rs, hist, queue, base, wblocks, sblocks, ridx, rlo, rhi,
-                      lo, hi):  # pragma: no cover
+                      rgrid, lo, hi):  # pragma: no cover
     """The world's part of :func:`.kernels.reset_batch`, run after it for the same ``done``.
 
     Sub-env i's episode k = pos[i] - 1 of its block: true parameters ``base`` with the
-    entries ``ridx`` drawn from ``rlo + (rhi - rlo) * wblocks[i, k]``, the noise generator
+    entries ``ridx`` drawn from ``rlo + (rhi - rlo) * wblocks[i, k]`` (where ``rgrid`` > 0:
+    :func:`.world_plant.on_grid` of the sub-step counts ``rlo``..``rhi``), the noise generator
     seeded with ``sblocks[i, k]``; the ball's velocity from the start state, the actuators
     at hover, the gust from its stationary law, the history full of the start state, and
     the first observation.
@@ -225,7 +227,9 @@ def world_reset_batch(w, done, pos, x, obs, ws, rs, hist, queue, base, wblocks, 
         for j in range(base.shape[0]):
             ws[i, j] = base[j]
         for j in range(ridx.shape[0]):
-            ws[i, ridx[j]] = rlo[j] + (rhi[j] - rlo[j]) * wblocks[i, k, j]
+            u = wblocks[i, k, j]
+            ws[i, ridx[j]] = on_grid(u, rlo[j], rhi[j], rgrid[j]) if rgrid[j] > 0.0 else rlo[j] + (
+                rhi[j] - rlo[j]) * u
         world_derived(ws, i, w.obs_noise_std, w.h, w.dt)
         for j in range(4):
             rs[i, j] = sblocks[i, k, j]
@@ -244,11 +248,11 @@ def world_reset_batch(w, done, pos, x, obs, ws, rs, hist, queue, base, wblocks, 
             queue[i, q, 0], queue[i, q, 1], queue[i, q, 2] = w.hover, 0.0, 0.0
         for q in range(0, 8 if w.noisy else 0, 2):
             Z[q, 0], Z[q + 1, 0] = gauss_pair(rs, i)
-        observe_into(i, 0, w.lat, ws, hist, w.noisy, lo, hi, obs, Z, 0, 0)
+        observe_into(i, 0, ws, hist, w.noisy, lo, hi, obs, Z, 0, 0)
 
 
-_JITABLE = (world_plant.xoshiro_next, world_plant.uniform32, world_plant.box_muller, world_plant.gauss_pair,
-            world_plant._combined_std,
+_JITABLE = (world_plant.on_grid, world_plant.xoshiro_next, world_plant.uniform32, world_plant.box_muller,
+            world_plant.gauss_pair, world_plant._combined_std,
             world_plant.world_derived, world_plant.observe_into, world_plant.gust_update,
             world_plant.applied_inputs, world_plant.air_velocity, world_plant.drag_accel,
             world_plant.world_deriv, world_plant._along, world_plant._rotate,

@@ -51,19 +51,20 @@ from .dynamics import (
 from .rules import segment_closest
 
 __all__ = ["N_WS", "VB", "UA", "GUST", "GUST_STD", "BALL_DRAG", "QUAD_DRAG", "GAIN", "SP", "LAG", "OU_A",
-           "OU_B", "xoshiro_next", "uniform32", "box_muller",
+           "OU_B", "LAT_K", "DELAY_K", "on_grid", "xoshiro_next", "uniform32", "box_muller",
            "gauss_pair", "air_velocity", "drag_accel", "world_derived", "gust_update", "applied_inputs",
            "world_deriv", "rk4_world_substep", "linear_world_plant", "nonlinear_world_plant",
            "observe_into", "M32"]
 
 M32 = 0xFFFFFFFF
-# Row layout of ws: the true parameters (world.ROW, 12 entries), derived constants, state.
+# Row layout of ws: the true parameters (world.ROW, 14 entries), derived constants, state.
 _POS_STD, _VEL_STD, _ATT_STD, BALL_DRAG, GAIN, _TAU, QUAD_DRAG, _WIND = 0, 1, 2, 3, 4, 5, 6, 7
-GUST_STD, _GUST_TAU = 10, 11
-SP = 12  # effective noise std on positions, velocities, attitude (3 entries)
-LAG, OU_A, OU_B = 15, 16, 17  # lag alpha; gust g+ = OU_A g + OU_B z
-VB, UA, GUST = 18, 21, 24  # ball's absolute velocity, applied inputs, gust (3 entries each)
-N_WS = 27
+GUST_STD, _GUST_TAU, _LATENCY, _DELAY = 10, 11, 12, 13
+SP = 14  # effective noise std on positions, velocities, attitude (3 entries)
+LAG, OU_A, OU_B = 17, 18, 19  # lag alpha; gust g+ = OU_A g + OU_B z
+LAT_K, DELAY_K = 20, 21  # latency and input delay in sub-steps (whole numbers)
+VB, UA, GUST = 22, 25, 28  # ball's absolute velocity, applied inputs, gust (3 entries each)
+N_WS = 31
 _TWO_PI = 2.0 * math.pi
 _INV_2_32 = 1.0 / 4294967296.0
 
@@ -113,6 +114,12 @@ def _combined_std(a, b):
     return math.sqrt(a * a + b * b)
 
 
+def on_grid(u, k_lo, k_hi, h):
+    """k h with k uniform on the whole numbers k_lo..k_hi, from a uniform u in [0, 1)."""
+    k = k_lo + math.floor(u * (k_hi - k_lo + 1.0))
+    return h * (k if k < k_hi else k_hi)
+
+
 def world_derived(ws, i, obs_noise_std, h, dt):
     """Write the constants derived from sub-env i's true parameters (after a reset)."""
     ws[i, SP] = _combined_std(obs_noise_std, ws[i, _POS_STD])
@@ -122,16 +129,18 @@ def world_derived(ws, i, obs_noise_std, h, dt):
     ws[i, LAG] = 1.0 if tau == 0.0 else -math.expm1(-h / tau)
     a = math.exp(-dt / ws[i, _GUST_TAU])
     ws[i, OU_A], ws[i, OU_B] = a, ws[i, GUST_STD] * math.sqrt(1.0 - a * a)
+    ws[i, LAT_K], ws[i, DELAY_K] = float(round(ws[i, _LATENCY] / h)), float(round(ws[i, _DELAY] / h))
 
 
-def observe_into(i, c, lat, ws, hist, noisy, lo, hi, obs, Z, j, q0):
+def observe_into(i, c, ws, hist, noisy, lo, hi, obs, Z, j, q0):
     """Write sub-env i's observation at sub-step counter c: ``hist`` L back, plus noise.
 
+    L: sub-env i's latency in sub-steps (``ws[i, LAT_K]``).
     Where the world is ``noisy``, channel q gets its std times the normal ``Z[q0 + q, j]``
     and the observation is clipped to the observation space [lo, hi].
     """
     H = hist.shape[1]
-    row = (c + H - lat) % H
+    row = (c + H - int(ws[i, LAT_K])) % H
     for q in range(8):
         v = hist[i, row, q]
         if noisy:
@@ -149,15 +158,16 @@ def gust_update(ws, i, z0, z1, z2):
     ws[i, GUST + 2] = a * ws[i, GUST + 2] + b * z2
 
 
-def applied_inputs(i, c, delay, lagged, ws, queue, f, wt, wp):
+def applied_inputs(i, c, lagged, ws, queue, f, wt, wp):
     """Sub-step c's applied inputs: the command c - D sub-steps back, through the lag.
 
+    D: sub-env i's input delay in sub-steps (``ws[i, DELAY_K]``).
     Writes the command into ``queue[i]`` and the lag's output into ``ws[i, UA:UA+3]``;
     returns that output (f, w_theta, w_phi), before the thrust gain.
     """
     Q = queue.shape[1]
     queue[i, c % Q, 0], queue[i, c % Q, 1], queue[i, c % Q, 2] = f, wt, wp
-    r = (c + Q - delay) % Q
+    r = (c + Q - int(ws[i, DELAY_K])) % Q
     df, dt_, dp = queue[i, r, 0], queue[i, r, 1], queue[i, r, 2]
     if lagged:
         al = ws[i, LAG]
@@ -259,7 +269,7 @@ def nonlinear_world_plant(wp_, i, c0, x, ws, queue, hist, f, wt, wp):
     d2_min, hit, t_hit, speed = math.inf, False, 0.0, 0.0
     sdt, cdt, sdp, cdp, uw0, up0 = 0.0, 1.0, 0.0, 1.0, 0.0, 0.0
     for k in range(S):
-        uf, uw, up = applied_inputs(i, c0 + k, wp_.delay, wp_.lagged, ws, queue, f, wt, wp)
+        uf, uw, up = applied_inputs(i, c0 + k, wp_.lagged, ws, queue, f, wt, wp)
         if k == 0 or uw != uw0 or up != up0:  # the rates' half-sub-step rotation, where they change
             sdt, cdt = sin_cos(hh * uw)
             sdp, cdp = sin_cos(hh * up)
@@ -294,7 +304,7 @@ def linear_world_plant(wp_, i, c0, x, ws, queue, hist, f, wt, wp):
     if wp_.filtered:
         sf, sw, sp_ = 0.0, 0.0, 0.0
         for k in range(S):
-            uf, uw, up = applied_inputs(i, c0 + k, wp_.delay, wp_.lagged, ws, queue, f, wt, wp)
+            uf, uw, up = applied_inputs(i, c0 + k, wp_.lagged, ws, queue, f, wt, wp)
             sf, sw, sp_ = sf + uf, sw + uw, sp_ + up
         f, wt, wp = sf / S, sw / S, sp_ / S
     bx, by, bz = ws[i, VB], ws[i, VB + 1], ws[i, VB + 2]

@@ -8,7 +8,7 @@ import pytest
 
 import ballcatch_env  # noqa: F401  (registers the env)
 from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, kernels, linear_model
-from ballcatch_env.world import RANDOMIZABLE, WORLD_DEFAULTS, WORLD_PRESETS
+from ballcatch_env.world import RANDOMIZABLE, ROW, WORLD_DEFAULTS, WORLD_PRESETS
 
 FIELDS = [
     {"position_noise_std": 0.02}, {"velocity_noise_std": 0.1}, {"attitude_noise_std": 0.01},
@@ -17,6 +17,8 @@ FIELDS = [
     {"wind": (1.0, -0.5, 0.2), "quad_drag": 0.2, "ball_drag": 0.02},
     {"gust_std": 0.5, "gust_tau": 0.3, "ball_drag": 0.02},
     {"randomize": {"thrust_gain": (0.8, 1.2), "actuator_tau": (0.0, 0.05), "gust_std": (0.0, 1.0)}},
+    {"randomize": {"latency": (0.0, 0.05), "input_delay": (0.005, 0.03), "wind_x": (-2.0, 2.0),
+                   "wind_z": (0.0, 1.0)}, "ball_drag": 0.02, "quad_drag": 0.2, "actuator_tau": 0.02},
     {"world": "mocap"}, {"world": "onboard"},
 ]
 ID = [",".join(f) for f in FIELDS]
@@ -149,10 +151,14 @@ def test_same_seed_same_world_rollout_and_different_seed_differs():
     ({"ball_drag": -0.02}, "ball_drag"), ({"thrust_gain": 0.0}, "thrust_gain"),
     ({"actuator_tau": -0.1}, "actuator_tau"), ({"quad_drag": -1.0}, "quad_drag"),
     ({"gust_std": -0.5}, "gust_std"), ({"gust_tau": 0.0}, "gust_tau"), ({"world": "moon"}, "world"),
-    ({"randomize": {"latency": (0.0, 0.1)}}, "latency"), ({"randomize": {"wind": (0.0, 1.0)}}, "wind"),
+    ({"randomize": {"wind": (0.0, 1.0)}}, "wind"),
     ({"randomize": {"thrust_gain": (1.2, 0.8)}}, "thrust_gain"),
     ({"randomize": {"ball_drag": (-0.1, 0.1)}}, "ball_drag"), ({"randomize": {"nope": (0, 1)}}, "nope"),
-    ({"latency": 20.0}, "latency"),
+    ({"latency": 20.0}, "latency"), ({"randomize": {"latency": (-0.01, 0.02)}}, "latency"),
+    ({"randomize": {"latency": (0.011, 0.019)}}, "latency"),
+    ({"randomize": {"input_delay": (0.0, 20.0)}}, "input_delay"),
+    ({"randomize": {"input_delay": (0.03, 0.01)}}, "input_delay"),
+    ({"randomize": {"wind_y": (1.0, -1.0)}}, "wind_y"),
 ])
 def test_bad_values_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -172,5 +178,45 @@ def test_bad_types_name_the_field(kwargs, match):
 
 
 def test_every_world_field_has_a_default_and_the_randomizable_ones_are_numbers():
-    assert set(RANDOMIZABLE) <= set(WORLD_DEFAULTS)
-    assert all(isinstance(WORLD_DEFAULTS[k], float) for k in RANDOMIZABLE)
+    assert set(RANDOMIZABLE) <= set(ROW)
+    assert all(isinstance(WORLD_DEFAULTS[k], float) for k in RANDOMIZABLE if not k.startswith("wind_"))
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_latency_delay_and_wind_randomized_on_the_substep_grid_and_reported(vector):
+    kw = {"dynamics": "nonlinear", "randomize": {"latency": (0.004, 0.052), "input_delay": (0.0, 0.02),
+                                                 "wind_y": (-1.5, 0.5)}}
+    env = BallCatchVectorEnv(num_envs=1, **kw) if vector else gym.make("BallCatch-v0", **kw)
+
+    def draws(seed):
+        out = [env.reset(seed=seed)[1]["world"]]
+        out += [env.reset()[1]["world"] for _ in range(299)]
+        return {k: np.array([np.ravel(w[k])[0] if k != "wind" else np.ravel(w[k])[1] for w in out])
+                for k in ("latency", "input_delay", "wind")}
+    a, b, c = draws(3), draws(3), draws(4)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        assert not np.array_equal(a[k], c[k]), k
+    # Uniform among the multiples of h = 0.01 s inside the range: 0.01 .. 0.05 and 0 .. 0.02.
+    lat_k, delay_k = np.round(a["latency"] / 0.01), np.round(a["input_delay"] / 0.01)
+    np.testing.assert_array_equal(a["latency"], lat_k * 0.01)
+    assert set(lat_k.tolist()) == {1, 2, 3, 4, 5} and set(delay_k.tolist()) == {0, 1, 2}
+    assert -1.5 <= a["wind"].min() < -1.4 and 0.4 < a["wind"].max() <= 0.5
+
+
+def test_a_drawn_latency_is_the_one_that_acts():
+    """Each episode's observation is the state that episode's drawn latency old."""
+    opts = {"p_z0": -1.5, "p_x0": 1.0, "v_bz": 4.0, "p_y0": 0.0}
+    env = gym.make("BallCatch-v0", dynamics="nonlinear", randomize={"latency": (0.0, 0.04)})
+    fine = gym.make("BallCatch-v0", dynamics="nonlinear", dt=0.01, plant_dt=0.01)
+    act = np.array([0.3, 0.2, -0.1], np.float32)
+    true = [fine.reset(options=opts)[0]] + [fine.step(act)[0] for _ in range(5 * 6)]
+    seen = set()
+    for seed in range(12):
+        _, info = env.reset(seed=seed, options=opts)
+        k = round(info["world"]["latency"] / 0.01)
+        seen.add(k)
+        for t in range(1, 7):
+            obs = env.step(act)[0]
+            np.testing.assert_allclose(obs, true[max(0, 5 * t - k)], atol=2e-5, err_msg=f"k={k} t={t}")
+    assert len(seen) >= 3
