@@ -55,10 +55,15 @@ def test_vector_env_equals_single_envs(kwargs, dynamics):
 
 
 @pytest.mark.skipif(not kernels.AVAILABLE, reason="needs numba")
+@pytest.mark.parametrize("world", [
+    {"world": "onboard", "actuator_tau": 0.02, "input_delay": 0.01, "quad_drag": 0.1,
+     "wind": (0.5, 0.0, 0.0)},
+    {"world": "mocap", "quad_drag": 0.1,
+     "randomize": {"latency": (0.0, 0.04), "input_delay": (0.0, 0.03), "wind_y": (-1.0, 1.0)}},
+], ids=["onboard", "randomized-latency-delay-wind"])
 @pytest.mark.parametrize("dynamics", ["linear", "nonlinear"])
-def test_compiled_equals_interpreted(dynamics):
-    kw = {"dynamics": dynamics, "world": "onboard", "actuator_tau": 0.02, "input_delay": 0.01,
-          "quad_drag": 0.1, "wind": (0.5, 0.0, 0.0)}
+def test_compiled_equals_interpreted(dynamics, world):
+    kw = {"dynamics": dynamics, **world}
     a = _episodes(lambda: BallCatchVectorEnv(num_envs=2, use_numba=True, **kw), 40, 9, 2)
     b = _episodes(lambda: BallCatchVectorEnv(num_envs=2, use_numba=False, **kw), 40, 9, 2)
     for x, y in zip(a[0], b[0]):
