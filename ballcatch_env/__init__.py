@@ -13,6 +13,7 @@ from .config import CONSTRAINT_MODES, CONSTRAINT_PRESETS, DYNAMICS, BallCatchCon
 from .dynamics import linear_step, nonlinear_step, segment_approach, thrust_acceleration
 from .env import OPTION_KEYS, BallCatchEnv, observation_limit
 from .model import INPUT_NAMES, STATE_NAMES, LinearModel, linear_model
+from .options import ConstraintMode, ConstraintPreset, Dynamics, Option
 from .rules import start_state
 from .vector_env import BallCatchVectorEnv
 
@@ -20,7 +21,8 @@ __all__ = [
     "BallCatchConfig", "BallCatchEnv", "BallCatchVectorEnv", "LinearModel", "linear_model",
     "linear_step", "nonlinear_step", "segment_approach", "thrust_acceleration", "OPTION_KEYS",
     "STATE_NAMES", "INPUT_NAMES", "start_state", "CONSTRAINT_PRESETS", "CONSTRAINT_MODES",
-    "DYNAMICS", "ENV_ID", "__version__", "observation_limit",
+    "DYNAMICS", "ENV_ID", "__version__", "observation_limit", "ConstraintMode", "ConstraintPreset",
+    "Dynamics", "Option",
 ]
 
 __version__ = "0.1.0"

@@ -11,13 +11,14 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from .options import ConstraintMode, ConstraintPreset, Dynamics
 from .world import WORLD_FIELDS, WORLD_NAMES, resolve_world, world_active
 
 __all__ = ["BallCatchConfig", "CONSTRAINT_PRESETS", "CONSTRAINT_MODES", "DYNAMICS", "WORLD_NAMES"]
 
-CONSTRAINT_PRESETS = ("physical", "paper")
-DYNAMICS = ("linear", "nonlinear")
-CONSTRAINT_MODES = ("count", "terminate", "penalize")
+CONSTRAINT_PRESETS = ConstraintPreset.values()
+DYNAMICS = Dynamics.values()
+CONSTRAINT_MODES = ConstraintMode.values()
 #: Documented limits: beyond them a config is refused (the work per step or episode, or
 #: float32 observations, would blow up).
 MAX_EPISODE_STEPS = 1_000_000
@@ -25,7 +26,7 @@ MAX_PLANT_SUBSTEPS = 1000
 MAX_MAGNITUDE = 1e6
 _RANGE_FIELDS = ("p_z0_range", "p_x0_range", "p_y0_range", "v_bz_range")
 _FLAGS = ("observe_time",)
-_CHOICES = {"constraints": CONSTRAINT_PRESETS, "dynamics": DYNAMICS, "constraint_mode": CONSTRAINT_MODES}
+_CHOICES = {"constraints": ConstraintPreset, "dynamics": Dynamics, "constraint_mode": ConstraintMode}
 
 
 @dataclass(frozen=True)
@@ -188,12 +189,11 @@ class BallCatchConfig:
             if f.name in _RANGE_FIELDS:
                 self._check_range(f.name, value)
             elif f.name in _CHOICES:
-                allowed = _CHOICES[f.name]
+                allowed = _CHOICES[f.name].values()
                 if not isinstance(value, str):
                     raise TypeError(f"{f.name} must be a str, one of {allowed}, got {type(value).__name__} "
                                     f"{value!r}")
-                if value not in allowed:
-                    raise ValueError(f"{f.name} must be one of {allowed}, got {value!r}")
+                _CHOICES[f.name].parse(value, f.name)
             elif f.name in _FLAGS:
                 if not isinstance(value, bool):
                     raise TypeError(f"{f.name} must be a bool, got {type(value).__name__}")

@@ -18,6 +18,7 @@ import numpy as np
 
 from .config import BallCatchConfig
 from .model import linear_model
+from .options import ConstraintMode
 
 __all__ = ["start_state", "initial_state", "draw_initial", "RuleParams", "rule_params",
            "segment_contact", "segment_closest", "contact_fraction", "contact_bound", "eq15_cost",
@@ -31,8 +32,7 @@ IC_BLOCK = 64
 # A state-constraint violation is counted beyond this margin, so that a controller
 # holding a bound exactly (up to solver round-off) is not charged with violating it.
 VIOLATION_TOL = 1e-6
-MODE_COUNT, MODE_TERMINATE, MODE_PENALIZE = 0, 1, 2
-_MODES = {"count": MODE_COUNT, "terminate": MODE_TERMINATE, "penalize": MODE_PENALIZE}
+MODE_COUNT, MODE_TERMINATE, MODE_PENALIZE = (mode.code for mode in ConstraintMode)
 
 
 class RuleParams(NamedTuple):
@@ -76,7 +76,7 @@ def rule_params(config: BallCatchConfig) -> RuleParams:
         position_limit=float(c.position_limit), velocity_limit=float(c.velocity_limit),
         angle_limit=float(c.angle_limit), velocity_cost=float(c.velocity_cost),
         catch_bonus=float(c.catch_bonus), failure_penalty=float(c.failure_penalty),
-        constraint_penalty=float(c.constraint_penalty), mode=_MODES[c.constraint_mode],
+        constraint_penalty=float(c.constraint_penalty), mode=ConstraintMode(c.constraint_mode).code,
         nonlinear=c.dynamics == "nonlinear", substeps=int(c.plant_substeps),
         u_off0=off[0], u_off1=off[1], u_off2=off[2],
         u_scale0=scale[0], u_scale1=scale[1], u_scale2=scale[2])

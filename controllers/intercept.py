@@ -119,7 +119,7 @@ class InterceptMPC(Controller):
         if margins is not None and not isinstance(margins, Tightening):
             raise TypeError(f"margins must be a Tightening, got {type(margins).__name__}")
         Tightening.from_std(np.zeros(8), uncertainty_k)  # ValueError on a bad k
-        choice = CatchChoice.parse(choice)
+        choice = CatchChoice.parse(choice, "choice")
         self._args = dict(rules=check_rules(rules), segment_points=segment_points, cost=cost,
                           selection=selection, jump_tol=float(jump_tol), choice=choice.value, margins=margins,
                           uncertainty_k=float(uncertainty_k), **planner_options)

@@ -13,7 +13,7 @@ from ballcatch_env import LinearModel
 
 from .base import Controller
 from .lqr import check_weights, dlqr
-from .qp import BACKENDS, build_condensed_qp, make_backend, soften
+from .qp import Backend, build_condensed_qp, make_backend, soften
 from .sets import Polytope, TerminalSet, terminal_set
 from .sets.xf_shortcuts import terminal_set_is_flat, terminal_set_within
 
@@ -149,8 +149,7 @@ class MPCController(Controller):
             raise ValueError(f"horizon must be <= MAX_HORIZON = {MAX_HORIZON}, got {horizon}: the condensed "
                              f"QP grows as N^2 (one solve at N = 100 takes seconds)")
         terminal = _check_terminal(terminal)
-        if solver not in BACKENDS:
-            raise ValueError(f"solver must be one of {BACKENDS}, got {solver!r}")
+        Backend.parse(solver, "solver")
         for name, w in (("soft_weight", soft_weight), ("terminal_soft_weight", terminal_soft_weight)):
             if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {w!r}")

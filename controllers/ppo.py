@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ballcatch_env import DYNAMICS, BallCatchConfig, linear_model
+from ballcatch_env import BallCatchConfig, Dynamics, linear_model
 
 from .base import Controller, as_observations, model_observation_limit
 
@@ -142,8 +142,7 @@ class PPOPolicy(Controller):
             raise ValueError(f"agent must map (8,) or (9,) (observe_time) observations to (3,) actions, "
                              f"got {agent.observation_space.shape} -> {agent.action_space.shape}")
         width = agent.observation_space.shape[0]
-        if dynamics not in DYNAMICS:
-            raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+        Dynamics.parse(dynamics, "dynamics")
         if (obs_mean is None) != (obs_var is None):
             raise ValueError("give both obs_mean and obs_var, or neither")
         if obs_mean is not None:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ballcatch_env import DYNAMICS, ENV_ID, BallCatchConfig
+from ballcatch_env import DYNAMICS, ENV_ID, BallCatchConfig, Dynamics
 
 from .zoo import zoo_sections
 
@@ -50,8 +50,7 @@ def default_out(dynamics: str, seed: int) -> Path:
 
 
 def check_dynamics(dynamics: Any) -> str:
-    if not isinstance(dynamics, str) or dynamics not in DYNAMICS:
-        raise ValueError(f"dynamics must be one of {DYNAMICS}, got {dynamics!r}")
+    Dynamics.parse(dynamics, "dynamics")
     return dynamics
 
 

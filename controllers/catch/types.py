@@ -3,21 +3,33 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 
-__all__ = ["RULE_SETS", "UNCERTAINTY_K", "CatchChoice", "CatchPlan", "Catchability", "Tightening"]
+from ballcatch_env import Option
 
-#: ``"eq15"``: the input box and the paper's state box (eq. 15) on x(1..k);
-#: ``"free"``: the input box and the env's failure bounds only.
-RULE_SETS = ("eq15", "free")
+__all__ = ["RULE_SETS", "UNCERTAINTY_K", "CatchChoice", "CatchPlan", "Catchability", "RuleSet", "Tightening"]
+
+
+class RuleSet(Option):
+    """The rules a catch plan keeps.
+
+    ``EQ15`` (``"eq15"``): the input box and the paper's state box (eq. 15) on x(1..k);
+    ``FREE`` (``"free"``): the input box and the env's failure bounds only.
+    """
+
+    EQ15 = "eq15"
+    FREE = "free"
+
+
+#: The rule-set names, ``("eq15", "free")``.
+RULE_SETS = RuleSet.values()
 #: Default multiple of the state estimate's standard deviation a planner tightens by (about
 #: 95 % of a Gaussian error per component).
 UNCERTAINTY_K = 2.0
 
 
-class CatchChoice(str, Enum):
+class CatchChoice(Option):
     """How a catch planner chooses among catching plans.
 
     ``GENTLE``: the contact, not only the touch: the lowest relative speed at contact, with
@@ -28,14 +40,6 @@ class CatchChoice(str, Enum):
 
     GENTLE = "gentle"
     TOUCH = "touch"
-
-    @classmethod
-    def parse(cls, value: CatchChoice | str) -> CatchChoice:
-        """``value`` as a CatchChoice; ValueError naming the choices otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"choice must be one of {[c.value for c in cls]}, got {value!r}") from None
 
 
 @dataclass(frozen=True)

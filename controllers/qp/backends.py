@@ -12,11 +12,21 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ballcatch_env import Option
+
 from .condensed import CondensedQP
 
-__all__ = ["QPResult", "ClarabelQP", "DaqpQP", "make_backend", "BACKENDS"]
+__all__ = ["QPResult", "ClarabelQP", "DaqpQP", "make_backend", "Backend", "BACKENDS"]
 
-BACKENDS = ("clarabel", "daqp")
+
+class Backend(Option):
+    """The QP solver of the MPC: ``CLARABEL`` (interior point, the default) or ``DAQP`` (active set)."""
+
+    CLARABEL = "clarabel"
+    DAQP = "daqp"
+
+
+BACKENDS = Backend.values()
 
 
 @dataclass(frozen=True)
@@ -151,8 +161,6 @@ class DaqpQP:
 
 def make_backend(name: str, qp: CondensedQP) -> ClarabelQP | DaqpQP:
     """Backend ``name`` ("clarabel" or "daqp") set up for ``qp``."""
-    if name == "clarabel":
+    if Backend.parse(name, "solver") is Backend.CLARABEL:
         return ClarabelQP(qp)
-    if name == "daqp":
-        return DaqpQP(qp)
-    raise ValueError(f"solver must be one of {BACKENDS}, got {name!r}")
+    return DaqpQP(qp)

@@ -39,16 +39,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from ballcatch_env import LinearModel
+from ballcatch_env import LinearModel, Option
 
 from ..leveling import leveling_input
 from ..types import CatchChoice, CatchPlan, Tightening
 from .program import CatchCost, ProgramResult, check_rules
 from .scan import SEGMENT_POINTS, CatchScanner, Found, scanner_for
 
-__all__ = ["SELECTIONS", "LinearCatchPlanner"]
+__all__ = ["SELECTIONS", "LinearCatchPlanner", "Selection"]
 
-SELECTIONS = ("earliest", "cheapest")
+
+class Selection(Option):
+    """Which catching plan the scan keeps: the ``EARLIEST`` catch, or the ``CHEAPEST`` one."""
+
+    EARLIEST = "earliest"
+    CHEAPEST = "cheapest"
+
+
+SELECTIONS = Selection.values()
 
 #: Deviation of the state from the prediction (any component, relative and absolute) beyond
 #: which a remembered "no catch" is scanned again; above the observation's float32 rounding.
@@ -84,10 +92,9 @@ class LinearCatchPlanner:
     def __init__(self, model: LinearModel, rules: str = "eq15", segment_points: int = SEGMENT_POINTS,
                  cost: CatchCost | None = None, selection: str = "cheapest",
                  choice: CatchChoice | str = CatchChoice.GENTLE) -> None:
-        if selection not in SELECTIONS:
-            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+        Selection.parse(selection, "selection")
         self.selection = selection
-        self.choice = CatchChoice.parse(choice)
+        self.choice = CatchChoice.parse(choice, "choice")
         if not isinstance(model, LinearModel) or model.config is None:
             raise TypeError("model must be a LinearModel built by ballcatch_env.linear_model")
         self.model = model

@@ -47,7 +47,7 @@ import scipy.sparse as sp
 
 from ballcatch_env import LinearModel
 
-from ..types import RULE_SETS, Tightening
+from ..types import RuleSet, Tightening
 
 __all__ = ["CatchCost", "CatchProgram", "ProgramResult", "RADIUS_MARGIN", "check_rules", "state_bounds"]
 
@@ -62,8 +62,7 @@ _NO_TIGHTENING = np.zeros(8)
 
 def check_rules(rules: str) -> str:
     """Return ``rules`` if it names a rule set of :data:`RULE_SETS`; else ValueError."""
-    if not isinstance(rules, str) or rules not in RULE_SETS:
-        raise ValueError(f"rules must be one of {RULE_SETS}, got {rules!r}")
+    RuleSet.parse(rules, "rules")
     return rules
 
 

@@ -55,7 +55,7 @@ from ballcatch_env import BallCatchConfig
 from ballcatch_env.env import VIOLATION_TOL
 
 from ...base import as_states
-from ..types import RULE_SETS, Catchability
+from ..types import Catchability, RuleSet
 from .pointmass import PointMassProgram, StepLimits
 
 __all__ = ["ConeRelaxation", "cone_catchable"]
@@ -104,8 +104,7 @@ class ConeRelaxation:
     def __init__(self, config: BallCatchConfig, rules: str = "eq15") -> None:
         if not isinstance(config, BallCatchConfig):
             raise TypeError(f"config must be a BallCatchConfig, got {type(config).__name__}")
-        if rules not in RULE_SETS:
-            raise ValueError(f"rules must be one of {RULE_SETS}, got {rules!r}")
+        RuleSet.parse(rules, "rules")
         self.config, self.rules = config, rules
         c = config
         eq15 = rules == "eq15"

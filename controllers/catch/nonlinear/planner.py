@@ -192,7 +192,7 @@ class NonlinearCatchPlanner:
                  speed_weight: float = 1e-3) -> None:
         if not isinstance(model, LinearModel) or model.config is None:
             raise TypeError("model must be a LinearModel built by linear_model(config)")
-        self.choice = CatchChoice.parse(choice)
+        self.choice = CatchChoice.parse(choice, "choice")
         for name, val in (("accept", accept), ("v_margin", v_margin), ("tilt_margin", tilt_margin),
                           ("soft_weight", soft_weight), ("reg", reg), ("aim", aim),
                           ("speed_weight", speed_weight)):
