@@ -11,6 +11,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from .checks import is_real
 from .options import ConstraintMode, ConstraintPreset, Dynamics
 from .world import WORLD_FIELDS, WORLD_NAMES, resolve_world, world_active
 
@@ -258,7 +259,7 @@ class BallCatchConfig:
 
     @staticmethod
     def _check_number(name: str, value: Any) -> None:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not is_real(value, numpy_scalars=False):
             raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
         if not math.isfinite(value):
             raise ValueError(f"{name} must be finite, got {value!r}")

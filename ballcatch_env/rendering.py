@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import _raster
+from .checks import is_integer
 from .config import BallCatchConfig
 
 __all__ = ["Renderer", "rotation"]
@@ -173,7 +174,7 @@ class Renderer:
 
     def __init__(self, config: BallCatchConfig, human: bool = False,
                  size: tuple[int, int] = (480, 480)) -> None:
-        if len(size) != 2 or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 64
+        if len(size) != 2 or any(not is_integer(s) or s < 64
                                  for s in size):
             raise ValueError(f"size must be two ints >= 64 (width, height), got {size!r}")
         self.config = config

@@ -12,6 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import kernels
+from .checks import is_integer
 from .config import BallCatchConfig
 from .env import (
     IC_BLOCK,
@@ -78,7 +79,7 @@ class BallCatchVectorEnv(VectorEnv):
                  render_mode: str | None = None, use_numba: bool | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  **config: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        if not is_integer(num_envs) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -165,7 +166,7 @@ class BallCatchVectorEnv(VectorEnv):
         else:
             seeds = [seed + i if isinstance(seed, (int, np.integer)) else seed for i in range(n)]
         for s in seeds:
-            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+            if s is not None and not is_integer(s):
                 raise TypeError(f"seeds must be ints or None, got {s!r}")
         return [None if s is None else int(s) for s in seeds]
 

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from ballcatch_env.checks import is_real
+
 from .base import as_states
 from .estimator import BallStateEstimator
 
@@ -101,7 +103,7 @@ class Estimated:
                            "estimator=BallStateEstimator(env.unwrapped.model, env.unwrapped.config)")
         if not isinstance(estimator, BallStateEstimator):
             raise TypeError(f"estimator must be a BallStateEstimator, got {type(estimator).__name__}")
-        if isinstance(jump_tol, bool) or not isinstance(jump_tol, (int, float)) or not jump_tol > 0:
+        if not is_real(jump_tol, numpy_scalars=False) or not jump_tol > 0:
             raise ValueError(f"jump_tol must be a positive number, got {jump_tol!r}")
         self.policy = policy
         self.estimator = estimator

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, LinearModel, thrust_acceleration
+from ballcatch_env.checks import is_integer, is_real
 from ballcatch_env.world import WORLD_PRESETS
 
 __all__ = ["BallStateEstimator", "EstimatorSettings", "sensor_std"]
@@ -69,7 +70,7 @@ def sensor_std(config: BallCatchConfig) -> np.ndarray:
 
 
 def _nonnegative(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not is_real(value):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     if not (math.isfinite(value) and value >= 0):
         raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
@@ -195,7 +196,7 @@ class BallStateEstimator:
         for planners whose catch sits at the edge of what is feasible (2 steps, k = 2,
         1 m/s^2, dt = 0.05 s: 1 cm).
         """
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        if not is_integer(steps, numpy_scalars=False) or steps < 1:
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
         k = _nonnegative("k", k)
         return k * self.settings.accel_std * (steps * self._dt) ** 2 / 2

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch_env import LinearModel
+from ballcatch_env.checks import is_real
 
 from .base import Controller, as_states, model_observation_limit
 from .catch.leveling import leveling_input
@@ -114,7 +115,7 @@ class InterceptMPC(Controller):
                  **planner_options: Any) -> None:
         if not isinstance(model, LinearModel) or model.config is None:
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
-        if isinstance(jump_tol, bool) or not isinstance(jump_tol, (int, float)) or not jump_tol > 0:
+        if not is_real(jump_tol, numpy_scalars=False) or not jump_tol > 0:
             raise ValueError(f"jump_tol must be a positive number, got {jump_tol!r}")
         if margins is not None and not isinstance(margins, Tightening):
             raise TypeError(f"margins must be a Tightening, got {type(margins).__name__}")

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch_env import LinearModel
+from ballcatch_env.checks import is_integer, is_real
 
 from .base import Controller
 from .lqr import check_weights, dlqr
@@ -143,7 +144,7 @@ class MPCController(Controller):
     ) -> None:
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        if not is_integer(horizon) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if horizon > MAX_HORIZON:
             raise ValueError(f"horizon must be <= MAX_HORIZON = {MAX_HORIZON}, got {horizon}: the condensed "
@@ -151,10 +152,9 @@ class MPCController(Controller):
         terminal = _check_terminal(terminal)
         Backend.parse(solver, "solver")
         for name, w in (("soft_weight", soft_weight), ("terminal_soft_weight", terminal_soft_weight)):
-            if isinstance(w, bool) or not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+            if not (is_real(w, numpy_scalars=False) and math.isfinite(w) and w > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {w!r}")
-        if isinstance(tightening, bool) or not (isinstance(tightening, (int, float))
-                                                and math.isfinite(tightening) and tightening >= 0):
+        if not (is_real(tightening, numpy_scalars=False) and math.isfinite(tightening) and tightening >= 0):
             raise ValueError(f"tightening must be a finite number >= 0, got {tightening!r}")
         self.tightening = float(tightening)
         self._margin: np.ndarray | None = None

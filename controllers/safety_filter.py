@@ -33,6 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ballcatch_env import LinearModel
+from ballcatch_env.checks import is_integer, is_real
 
 from .base import Controller, as_states
 
@@ -100,12 +101,12 @@ class SafetyFilter(Controller):
         if not isinstance(model, LinearModel):
             raise TypeError(f"model must be a LinearModel (env.unwrapped.model), got {type(model).__name__}")
         for name, value, low, high in (("horizon", horizon, 1, 50), ("iterations", iterations, 1, 10)):
-            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            if not is_integer(value, numpy_scalars=False) or not low <= value <= high:
                 raise ValueError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
         self.nonlinear = model.dynamics == "nonlinear"
         if margin is None:
             margin = 0.01 if self.nonlinear else 0.0
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 0.5:
+        if not is_real(margin, numpy_scalars=False) or not 0 <= margin < 0.5:
             raise ValueError(f"margin must be a number in [0, 0.5), got {margin!r}")
         self.policy, self.model, self.horizon, self.margin = policy, model, horizon, float(margin)
         self.iterations = iterations if self.nonlinear else 1

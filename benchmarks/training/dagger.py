@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch_env import ENV_ID, BallCatchConfig, BallCatchVectorEnv
+from ballcatch_env.checks import is_integer, is_real
 
 from .evaluation import evaluate_success
 from .experts import ExpertSpec, Labeller
@@ -89,14 +90,14 @@ class DAggerConfig:
         for name in ("iterations", "episodes", "epochs", "batch_size", "workers", "eval_episodes"):
             v = getattr(self, name)
             low = 0 if name == "iterations" else 1
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            if not is_integer(v, numpy_scalars=False) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         for name in ("learning_rate", "rollout_noise"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or v < 0 or not np.isfinite(v):
+            if not is_real(v, numpy_scalars=False) or v < 0 or not np.isfinite(v):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        if self.max_wall_s is not None and (isinstance(self.max_wall_s, bool) or not isinstance(
-                self.max_wall_s, (int, float)) or not self.max_wall_s > 0):
+        if self.max_wall_s is not None and (not is_real(self.max_wall_s, numpy_scalars=False)
+                                            or not self.max_wall_s > 0):
             raise ValueError(f"max_wall_s must be a positive number or None, got {self.max_wall_s!r}")
         if not (isinstance(self.net_arch, list) and self.net_arch
                 and all(isinstance(n, int) and n > 0 for n in self.net_arch)):

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, linear_model
+from ballcatch_env.checks import is_integer, is_real
 
 __all__ = ["Expert", "ExpertSpec", "Labeller"]
 
@@ -53,7 +54,7 @@ class ExpertSpec:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "expert", Expert(self.expert))
-        if isinstance(self.margin, bool) or not isinstance(self.margin, (int, float)) \
+        if not is_real(self.margin, numpy_scalars=False) \
                 or not 0.0 <= self.margin < 0.5:
             raise ValueError(f"margin must be a number in [0, 0.5), got {self.margin!r}")
 
@@ -111,7 +112,7 @@ class Labeller:
     """
 
     def __init__(self, spec: ExpertSpec, workers: int = 1) -> None:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        if not is_integer(workers, numpy_scalars=False) or workers < 1:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.spec = spec
         self.workers = workers

@@ -17,10 +17,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from ballcatch_env import DYNAMICS, ENV_ID, BallCatchConfig, Dynamics
+from ballcatch_env.checks import is_integer, is_real
 
 from .zoo import zoo_sections
 
@@ -55,7 +55,7 @@ def check_dynamics(dynamics: Any) -> str:
 
 
 def check_int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if not is_integer(value):
         raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
@@ -185,14 +185,14 @@ def _validate(hp: dict[str, Any]) -> None:
     for key in _FLOAT_KEYS:
         if key in hp:
             v = hp[key]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if not is_real(v, numpy_scalars=False) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"{key} must be a finite number >= 0, got {v!r}")
     for key in ("gamma", "gae_lambda"):
         if key in hp and not 0 < hp[key] <= 1:
             raise ValueError(f"{key} must lie in (0, 1], got {hp[key]!r}")
     if hp.get("target_kl") is not None:
         v = hp["target_kl"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+        if not is_real(v, numpy_scalars=False) or not v > 0:
             raise ValueError(f"target_kl must be null or > 0, got {v!r}")
     learning_rate_schedule(hp["learning_rate"])
     env_kwargs(hp)
@@ -216,7 +216,7 @@ def learning_rate_schedule(value: Any) -> float | Callable[[float], float]:
         if not (math.isfinite(start) and start > 0):
             raise ValueError(f"learning_rate {value!r} must be > 0")
         return lambda progress_remaining: progress_remaining * start
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+    if not is_real(value, numpy_scalars=False) or not (
             math.isfinite(value) and value > 0):
         raise ValueError(f"learning_rate must be a number > 0 or 'lin_<float>', got {value!r}")
     return float(value)
@@ -250,7 +250,7 @@ def policy_kwargs(value: Any) -> dict[str, Any]:
     arch = kw.get("net_arch")
     if arch is not None:
         ok_list = isinstance(arch, list) and all(
-            isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in arch)
+            is_integer(n, numpy_scalars=False) and n > 0 for n in arch)
         ok_dict = isinstance(arch, dict) and set(arch) <= {"pi", "vf"} and all(
             isinstance(v, list) and all(isinstance(n, int) and n > 0 for n in v) for v in arch.values())
         if not (ok_list or ok_dict):

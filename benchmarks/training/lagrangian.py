@@ -22,13 +22,15 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from ballcatch_env.checks import is_real
+
 __all__ = ["DualAscentCallback", "LagrangianReward", "dual_ascent"]
 
 logger = logging.getLogger(__name__)
 
 
 def _check(name: str, value: Any, minimum: float = 0.0) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+    if not is_real(value, numpy_scalars=False) or not math.isfinite(value) \
             or value < minimum:
         raise ValueError(f"{name} must be a finite number >= {minimum:g}, got {value!r}")
     return float(value)

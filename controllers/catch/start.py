@@ -8,12 +8,12 @@ Nonlinear plant: an upper bound from the thrust-cone relaxation (:mod:`controlle
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, start_state
+from ballcatch_env.checks import is_real
 
 from .linear.program import check_rules
 from .linear.scan import linear_catchability
@@ -61,7 +61,7 @@ def catchable(config: BallCatchConfig, p_z0: float, p_x0: float, v_bz: float, p_
         raise TypeError(f"config must be a BallCatchConfig, got {type(config).__name__}")
     check_rules(rules)
     for name, value in (("p_z0", p_z0), ("p_x0", p_x0), ("v_bz", v_bz), ("p_y0", p_y0)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
+        if not is_real(value) or not math.isfinite(value):
             raise ValueError(f"{name} must be a finite real number, got {value!r}")
     x0 = start_state(p_z0, p_x0, v_bz, p_y0)
     if config.dynamics == "nonlinear":

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch_env import Option
+from ballcatch_env.checks import is_real
 
 __all__ = ["RULE_SETS", "UNCERTAINTY_K", "CatchChoice", "CatchPlan", "Catchability", "RuleSet", "Tightening"]
 
@@ -124,7 +125,7 @@ class Tightening:
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "theta", "phi", "radius"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if not is_real(v, numpy_scalars=False) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"margin {name} must be a finite number >= 0, got {v!r}")
 
     @classmethod
@@ -137,7 +138,7 @@ class Tightening:
         std = np.asarray(std, dtype=np.float64)
         if std.shape != (8,) or not np.isfinite(std).all() or np.any(std < 0):
             raise ValueError(f"std must be 8 finite numbers >= 0, got {std!r}")
-        if isinstance(k, bool) or not isinstance(k, (int, float)) or not np.isfinite(k) or k < 0:
+        if not is_real(k, numpy_scalars=False) or not np.isfinite(k) or k < 0:
             raise ValueError(f"k must be a finite number >= 0, got {k!r}")
         return cls(float(k * std[3]), float(k * std[4]), float(k * std[6]), float(k * std[7]),
                    float(k * np.linalg.norm(std[0:3])))

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from ballcatch_env.checks import is_integer
+
 from . import set_cache
 from .gilbert_tan import MaximalAdmissibleSetError, maximal_admissible_set_uncached
 from .lp import lp_max
@@ -177,7 +179,7 @@ def maximal_admissible_set(A_K: Any, F: Any, g: Any, max_iter: int = 500, tol: f
         raise ValueError(f"A_K must be square, got {A_K.shape}")
     F = _matrix("F", F, (None, n))
     g = _matrix("g", g, (F.shape[0],))
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 0:
+    if not is_integer(max_iter) or max_iter < 0:
         raise ValueError(f"max_iter must be a non-negative int, got {max_iter!r}")
     if tol < 0:
         raise ValueError(f"tol must be >= 0, got {tol}")
@@ -322,7 +324,7 @@ def feasible_set_lifted(model: Any, K_or_terminal: Any, N: int, constrain_x0: bo
     Polytope of dimension n + m N (x0 first, then u_0, u_1, ...).
     """
     check_model(model)
-    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+    if not is_integer(N) or N < 1:
         raise ValueError(f"N must be an int >= 1, got {N!r}")
     N = int(N)
     terminal = _terminal_polytope(model, K_or_terminal)

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ballcatch_env.checks import is_integer
+
 from .lp import NORM_EPS, irredundant_mask, lp_max
 from .polygon import convex_hull_2d, projected_polygon
 from .sampling import affine_hull, as_rng, hit_and_run
@@ -350,7 +352,7 @@ class Polytope:
         ValueError
             For an empty or unbounded polytope.
         """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        if not is_integer(n) or n < 0:
             raise ValueError(f"n must be a non-negative int, got {n!r}")
         gen = as_rng(rng)
         if self.is_empty():

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ballcatch_env.checks import is_integer
+
 from .lp import NORM_EPS, lp_max
 from .mpc_sets import TerminalSet, admissible_constraints, budgeted_terminal_set, check_model, gain_matrix
 
@@ -72,6 +74,6 @@ def terminal_set_within(model: Any, K: Any, max_lps: int, max_iter: int = 500,
     The same set as :func:`terminal_set` with these arguments (and cached as such);
     None costs at most ``max_lps`` LPs, so a caller can defer an expensive X_f.
     """
-    if isinstance(max_lps, bool) or not isinstance(max_lps, (int, np.integer)) or max_lps < 0:
+    if not is_integer(max_lps) or max_lps < 0:
         raise ValueError(f"max_lps must be a non-negative int, got {max_lps!r}")
     return budgeted_terminal_set(model, K, max_iter, tol, int(max_lps))

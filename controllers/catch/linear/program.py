@@ -46,6 +46,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ballcatch_env import LinearModel
+from ballcatch_env.checks import is_integer, is_real
 
 from ..types import RuleSet, Tightening
 
@@ -109,7 +110,7 @@ class CatchCost:
     def __post_init__(self) -> None:
         for name in ("speed_weight", "input_weight", "distance_weight", "stage_margin"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if not is_real(v, numpy_scalars=False) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
 
 
@@ -155,7 +156,7 @@ class CatchProgram:
                  cost: CatchCost | None = None) -> None:
         import clarabel
 
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        if not is_integer(k) or k < 1:
             raise ValueError(f"catch step k must be an integer >= 1, got {k!r}")
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"segment fraction s must lie in [0, 1], got {s!r}")

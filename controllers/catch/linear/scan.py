@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ballcatch_env import BallCatchConfig, LinearModel, linear_model, linear_step, segment_approach
+from ballcatch_env.checks import is_integer
 from ballcatch_env.rules import outside_failure_bound, rule_params
 
 from ..types import Catchability, Tightening
@@ -116,7 +117,7 @@ class CatchScanner:
                  cost: CatchCost | None = None) -> None:
         if not isinstance(model, LinearModel) or model.config is None:
             raise TypeError("model must be a LinearModel built by ballcatch_env.linear_model")
-        if isinstance(segment_points, bool) or not isinstance(segment_points, int) or segment_points < 1:
+        if not is_integer(segment_points, numpy_scalars=False) or segment_points < 1:
             raise ValueError(f"segment_points must be a positive integer, got {segment_points!r}")
         self.model, self.rules, self.cost = model, check_rules(rules), cost
         self.max_steps = model.config.max_episode_steps

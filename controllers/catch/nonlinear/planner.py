@@ -38,6 +38,7 @@ import threading
 
 import numpy as np
 
+from ballcatch_env.checks import is_integer
 from ballcatch_env.dynamics import nonlinear_step
 from ballcatch_env.model import LinearModel
 
@@ -199,7 +200,7 @@ class NonlinearCatchPlanner:
             if not (isinstance(val, (int, float)) and np.isfinite(val) and val >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {val!r}")
         for name, val in (("max_solves", max_solves), ("replan_solves", replan_solves)):
-            if isinstance(val, bool) or not isinstance(val, int) or val < 1:
+            if not is_integer(val, numpy_scalars=False) or val < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {val!r}")
         c = self.config = model.config
         self.model = model
@@ -259,7 +260,7 @@ class NonlinearCatchPlanner:
 
     def _checked_plan(self, x: np.ndarray, steps_left: int) -> CatchPlan:
         x = _check_state(x)
-        if isinstance(steps_left, bool) or not isinstance(steps_left, (int, np.integer)) or steps_left < 1:
+        if not is_integer(steps_left) or steps_left < 1:
             raise ValueError(f"steps_left must be an integer >= 1, got {steps_left!r}")
         try:
             return self._plan(x, int(steps_left))
