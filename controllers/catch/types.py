@@ -3,21 +3,34 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 
-__all__ = ["RULE_SETS", "UNCERTAINTY_K", "CatchChoice", "CatchPlan", "Catchability", "Tightening"]
+from ballcatch_env import Option
+from ballcatch_env.checks import is_real
 
-#: ``"eq15"``: the input box and the paper's state box (eq. 15) on x(1..k);
-#: ``"free"``: the input box and the env's failure bounds only.
-RULE_SETS = ("eq15", "free")
+__all__ = ["RULE_SETS", "UNCERTAINTY_K", "CatchChoice", "CatchPlan", "Catchability", "RuleSet", "Tightening"]
+
+
+class RuleSet(Option):
+    """The rules a catch plan keeps.
+
+    ``EQ15`` (``"eq15"``): the input box and the paper's state box (eq. 15) on x(1..k);
+    ``FREE`` (``"free"``): the input box and the env's failure bounds only.
+    """
+
+    EQ15 = "eq15"
+    FREE = "free"
+
+
+#: The rule-set names, ``("eq15", "free")``.
+RULE_SETS = RuleSet.values()
 #: Default multiple of the state estimate's standard deviation a planner tightens by (about
 #: 95 % of a Gaussian error per component).
 UNCERTAINTY_K = 2.0
 
 
-class CatchChoice(str, Enum):
+class CatchChoice(Option):
     """How a catch planner chooses among catching plans.
 
     ``GENTLE``: the contact, not only the touch: the lowest relative speed at contact, with
@@ -28,14 +41,6 @@ class CatchChoice(str, Enum):
 
     GENTLE = "gentle"
     TOUCH = "touch"
-
-    @classmethod
-    def parse(cls, value: CatchChoice | str) -> CatchChoice:
-        """``value`` as a CatchChoice; ValueError naming the choices otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"choice must be one of {[c.value for c in cls]}, got {value!r}") from None
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,7 @@ class Tightening:
     def __post_init__(self) -> None:
         for name in ("vx", "vy", "theta", "phi", "radius"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if not is_real(v, numpy_scalars=False) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"margin {name} must be a finite number >= 0, got {v!r}")
 
     @classmethod
@@ -133,7 +138,7 @@ class Tightening:
         std = np.asarray(std, dtype=np.float64)
         if std.shape != (8,) or not np.isfinite(std).all() or np.any(std < 0):
             raise ValueError(f"std must be 8 finite numbers >= 0, got {std!r}")
-        if isinstance(k, bool) or not isinstance(k, (int, float)) or not np.isfinite(k) or k < 0:
+        if not is_real(k, numpy_scalars=False) or not np.isfinite(k) or k < 0:
             raise ValueError(f"k must be a finite number >= 0, got {k!r}")
         return cls(float(k * std[3]), float(k * std[4]), float(k * std[6]), float(k * std[7]),
                    float(k * np.linalg.norm(std[0:3])))

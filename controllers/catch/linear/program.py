@@ -46,8 +46,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ballcatch_env import LinearModel
+from ballcatch_env.checks import is_integer, is_real
 
-from ..types import RULE_SETS, Tightening
+from ..types import RuleSet, Tightening
 
 __all__ = ["CatchCost", "CatchProgram", "ProgramResult", "RADIUS_MARGIN", "check_rules", "state_bounds"]
 
@@ -62,8 +63,7 @@ _NO_TIGHTENING = np.zeros(8)
 
 def check_rules(rules: str) -> str:
     """Return ``rules`` if it names a rule set of :data:`RULE_SETS`; else ValueError."""
-    if not isinstance(rules, str) or rules not in RULE_SETS:
-        raise ValueError(f"rules must be one of {RULE_SETS}, got {rules!r}")
+    RuleSet.parse(rules, "rules")
     return rules
 
 
@@ -110,7 +110,7 @@ class CatchCost:
     def __post_init__(self) -> None:
         for name in ("speed_weight", "input_weight", "distance_weight", "stage_margin"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if not is_real(v, numpy_scalars=False) or not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
 
 
@@ -156,7 +156,7 @@ class CatchProgram:
                  cost: CatchCost | None = None) -> None:
         import clarabel
 
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        if not is_integer(k) or k < 1:
             raise ValueError(f"catch step k must be an integer >= 1, got {k!r}")
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"segment fraction s must lie in [0, 1], got {s!r}")
