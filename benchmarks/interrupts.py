@@ -9,7 +9,9 @@
   error stopped.
 - :func:`closed_stdout`: the status when stdout is a pipe whose reader left (``| head``):
   141 (128 + SIGPIPE), and stdout pointed at ``os.devnull`` so that the interpreter's
-  final flush raises no second BrokenPipeError.
+  final flush raises no second BrokenPipeError; :func:`printed` prints a report that way.
+- :func:`job_status`: a resumable job's body and its exit status, the same for each grid
+  job's command line (the success map, the ceiling).
 """
 
 from __future__ import annotations
@@ -18,12 +20,14 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar
 
 __all__ = ["SIGPIPE_STATUS", "Terminated", "closed_stdout", "interrupt_status", "interrupts_raise",
-           "restore_handlers_after", "stopped"]
+           "job_status", "printed", "restore_handlers_after", "stopped"]
+
+T = TypeVar("T")
 
 #: Exit status of a command whose stdout reader went away.
 SIGPIPE_STATUS = 128 + 13
@@ -99,3 +103,35 @@ def closed_stdout() -> int:
     except (OSError, ValueError):
         pass
     return SIGPIPE_STATUS
+
+
+def printed(report: Callable[[], None]) -> int:
+    """Run ``report`` (it prints) and flush stdout: 0, or :func:`closed_stdout`'s status."""
+    try:
+        report()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        return closed_stdout()
+    return 0
+
+
+def job_status(prog: str, job: Callable[[], T], kept: Callable[[], object],
+               bad_input: tuple[type[BaseException], ...],
+               failed: tuple[type[BaseException], ...]) -> tuple[int, T | None]:
+    """``(0, job())``, or the exit status of a resumable job that stopped, with one line on stderr.
+
+    2 for ``bad_input`` (nothing ran), 1 for ``failed`` (some chunks failed; the others are
+    kept), 130 / 143 for an interrupt and 1 for a write error (:func:`stopped`, where
+    ``kept()`` names the finished chunks' place); the job runs within :func:`interrupts_raise`.
+    """
+    try:
+        with interrupts_raise():
+            return 0, job()
+    except bad_input as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2, None
+    except failed as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1, None
+    except (OSError, KeyboardInterrupt) as exc:
+        return stopped(prog, exc, kept()), None

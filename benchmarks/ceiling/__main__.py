@@ -21,11 +21,10 @@ import time
 from collections.abc import Sequence
 
 from ..cli_help import plain
-from ..interrupts import closed_stdout, interrupts_raise, stopped
+from ..interrupts import job_status, printed
 from ..success_map.ceiling_job import STORE_NAME, compute_ceiling
-from ..success_map.executors import ChunkFailures, ExecutorUnavailable
-from ..success_map.plan import csv_list, parse_env_kwargs
-from ..success_map.store import OutputBusy
+from ..success_map.executors import JOB_INPUT_ERRORS, ChunkFailures
+from ..success_map.grid import csv_list, parse_env_kwargs
 
 __all__ = ["build_parser", "cli", "main"]
 
@@ -54,32 +53,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     t0 = time.perf_counter()
-    try:
-        with interrupts_raise():
-            rows = compute_ceiling(args.out, grid=args.grid, dynamics=csv_list(args.dynamics),
-                                   rules=csv_list(args.rules), seed=args.seed,
-                                   env_kwargs=parse_env_kwargs(args.env_kwargs),
-                                   episodes_per_cell=args.episodes_per_cell, workers=args.workers,
-                                   progress=not args.no_progress)
-    except (ValueError, TypeError, OutputBusy, ExecutorUnavailable) as exc:
-        print(f"ballcatch-ceiling: error: {exc}", file=sys.stderr)
-        return 2
-    except ChunkFailures as exc:
-        print(f"ballcatch-ceiling: {exc}", file=sys.stderr)
-        return 1
-    except (OSError, KeyboardInterrupt) as exc:
-        return stopped("ballcatch-ceiling", exc, f"{args.out}/{STORE_NAME}")
+    status, rows = job_status(
+        "ballcatch-ceiling",
+        lambda: compute_ceiling(args.out, grid=args.grid, dynamics=csv_list(args.dynamics),
+                                rules=csv_list(args.rules), seed=args.seed,
+                                env_kwargs=parse_env_kwargs(args.env_kwargs),
+                                episodes_per_cell=args.episodes_per_cell, workers=args.workers,
+                                progress=not args.no_progress),
+        lambda: f"{args.out}/{STORE_NAME}", JOB_INPUT_ERRORS, (ChunkFailures,))
+    if rows is None:
+        return status
     groups: dict[tuple[str, str, str], list[bool]] = {}
     for r in rows:
         groups.setdefault((r["dynamics"], r["rules"], r["bound"]), []).append(bool(r["catchable"]))
-    try:
+
+    def report() -> None:
         for (d, rule, bound), flags in groups.items():
             print(f"{d:9s} {rule:5s} {bound:5s} catchable {sum(flags)} of {len(flags)} cells")
         print(f"written {args.out}/ceiling.csv in {time.perf_counter() - t0:.1f} s")
-        sys.stdout.flush()
-    except BrokenPipeError:
-        return closed_stdout()
-    return 0
+
+    return printed(report)
 
 
 def cli() -> int:

@@ -14,7 +14,6 @@ and its cells recomputed; ``OUT/.ceiling.lock`` refuses a second run into the sa
 from __future__ import annotations
 
 import csv
-import dataclasses
 import logging
 import math
 import os
@@ -32,11 +31,11 @@ from ..files import atomic_write, csv_text, output_dir
 from .chunks import ChunkCancelled
 from .executors import check_executor, run_chunks
 from .fingerprint import code_hash
-from .grid import Grid, parse_grid
-from .plan import cell_keys, seed_of
+from .grid import Grid, as_grid, cell_keys, check_int, check_names, plant_configs, seed_of
+from .job import split_cells
 from .store import OutputLock, ResultStore
 
-__all__ = ["COLUMNS", "CSV_COLUMNS", "LOCK_NAME", "STORE_NAME", "CeilingChunk", "cell_p_y0",
+__all__ = ["COLUMNS", "CSV_COLUMNS", "LOCK_NAME", "STORE_NAME", "CeilingChunk", "ceiling_of", "cell_p_y0",
            "compute_ceiling", "read_ceiling"]
 
 logger = logging.getLogger(__name__)
@@ -64,9 +63,8 @@ class CeilingChunk:
     ----------
     rules : str
         A rule set of :data:`controllers.catch.RULE_SETS`.
-    dynamics : str
     config : BallCatchConfig
-        The plant's env config.
+        The plant's env config (its ``dynamics`` names the plant).
     cells : tuple
         ``(cell_index, p_z0, p_x0, v_bz, p_y0)`` per cell.
     seeds : tuple
@@ -76,11 +74,15 @@ class CeilingChunk:
     """
 
     rules: str
-    dynamics: str
     config: BallCatchConfig
     cells: tuple[tuple[int, float, float, float, float], ...]
     seeds: tuple[int, ...]
     keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant (the config's)."""
+        return self.config.dynamics
 
     @property
     def label(self) -> str:
@@ -92,9 +94,7 @@ class CeilingChunk:
 
     def split(self, k: int) -> tuple[CeilingChunk, CeilingChunk]:
         """The first ``k`` cells and the rest."""
-        head = dataclasses.replace(self, cells=self.cells[:k], seeds=self.seeds[:k], keys=self.keys[:k])
-        rest = dataclasses.replace(self, cells=self.cells[k:], seeds=self.seeds[k:], keys=self.keys[k:])
-        return head, rest
+        return split_cells(self, k)
 
     def run(self, stop: threading.Event | None = None) -> Rows:
         """One row per cell (keys of :data:`COLUMNS`); raises :class:`.chunks.ChunkCancelled`
@@ -122,22 +122,6 @@ def cell_p_y0(config: BallCatchConfig, cells: Sequence[tuple[float, float, float
         _, info = env.reset(seed=s, options={"p_z0": z, "p_x0": x, "v_bz": v})
         out.append((s, float(info["p_y0"])))
     return out
-
-
-def _check(grid: Grid, dynamics: Sequence[str], rules: Sequence[str], seed: int, workers: int,
-           chunk_cells: int, episodes_per_cell: int) -> None:
-    for name, values, allowed in (("dynamics", dynamics, DYNAMICS), ("rules", rules, RULE_SETS)):
-        if isinstance(values, str) or not values or any(v not in allowed for v in values) \
-                or len(set(values)) != len(values):
-            raise ValueError(f"{name} must be distinct values from {allowed}, got {values!r}")
-    for name, value, low in (("seed", seed, 0), ("workers", workers, 1), ("chunk_cells", chunk_cells, 1),
-                             ("episodes_per_cell", episodes_per_cell, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    if not isinstance(grid, Grid):
-        raise TypeError(f"grid must be a spec string or a Grid, got {type(grid).__name__}")
-    if "nonlinear" in dynamics:
-        nonlinear_bound()  # fail now, not in a worker
 
 
 def compute_ceiling(out: str | Path, grid: str | Grid = "paper", dynamics: Sequence[str] = ("linear",),
@@ -173,37 +157,48 @@ def compute_ceiling(out: str | Path, grid: str | Grid = "paper", dynamics: Seque
     benchmarks.success_map.executors.ChunkFailures
         If chunks raised; the finished ones are stored and a rerun resumes.
     """
-    grid = parse_grid(grid) if isinstance(grid, str) else grid
-    dynamics, rules = list(dynamics), list(rules)
+    dynamics = check_names("dynamics", dynamics, DYNAMICS)
+    check_names("rules", rules, RULE_SETS)
+    check_int("seed", seed, 0)
+    check_int("episodes_per_cell", episodes_per_cell, 1)
+    grid = as_grid(grid)
+    return ceiling_of(out, grid, plant_configs(dynamics, env_kwargs), rules, seed, episodes_per_cell,
+                      workers, chunk_cells, progress, executor, ray_address)
+
+
+def ceiling_of(out: str | Path, grid: Grid, configs: Sequence[BallCatchConfig], rules: Sequence[str],
+               seed: int, episodes_per_cell: int, workers: int | None = None, chunk_cells: int = 24,
+               progress: bool = True, executor: str = "local", ray_address: str | None = None) -> Rows:
+    """:func:`compute_ceiling` of a grid job's own configs (one per plant, used as they are;
+    the success map passes its plan's)."""
+    rules = check_names("rules", rules, RULE_SETS)
     workers = max(1, min(2, os.cpu_count() or 1)) if workers is None else workers
-    _check(grid, dynamics, rules, seed, workers, chunk_cells, episodes_per_cell)
+    check_int("workers", workers, 1)
+    check_int("chunk_cells", chunk_cells, 1)
+    if any(c.dynamics == "nonlinear" for c in configs):
+        nonlinear_bound()  # fail now, not in a worker
     workers = check_executor(executor, workers)  # capped at the cores (local), with a warning
-    env_kwargs = dict(env_kwargs or {})
-    if "dynamics" in env_kwargs:
-        raise ValueError("give the plant with dynamics=..., not in env_kwargs")
     out = output_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     with OutputLock(out, LOCK_NAME):
         store = ResultStore(out, STORE_NAME, COLUMNS)
         store.remove_temporaries()
-        wanted, chunks = _chunks(store.load(), grid, dynamics, rules, seed, env_kwargs, episodes_per_cell,
-                                 chunk_cells)
-        run_chunks(chunks, store, executor, workers, ray_address, progress, desc="ceiling", unit=" cells")
         stored = store.load()
+        wanted, chunks = _chunks(stored, grid, configs, rules, seed, episodes_per_cell, chunk_cells)
+        run_chunks(chunks, store, executor, workers, ray_address, progress, desc="ceiling", unit=" cells",
+                   stored=stored)
         rows = [_typed(stored[k][0]) for k in wanted]
         atomic_write(out / "ceiling.csv", csv_text(CSV_COLUMNS, [_blank(r) for r in rows]))
         return rows
 
 
-def _chunks(done: dict[str, Rows], grid: Grid, dynamics: list[str], rules: list[str], seed: int,
-            env_kwargs: dict[str, Any], episodes_per_cell: int, chunk_cells: int,
-            ) -> tuple[list[str], list[CeilingChunk]]:
+def _chunks(done: dict[str, Rows], grid: Grid, configs: Sequence[BallCatchConfig], rules: Sequence[str],
+            seed: int, episodes_per_cell: int, chunk_cells: int) -> tuple[list[str], list[CeilingChunk]]:
     """Every wanted key in output order, and the chunks of the cells the store lacks."""
     code = code_hash([Path(__file__)])
     wanted: list[str] = []
     chunks: list[CeilingChunk] = []
-    for d in dynamics:
-        config = BallCatchConfig(**env_kwargs, dynamics=d)
+    for config in configs:
         draws = cell_p_y0(config, grid.cells, seed, episodes_per_cell)
         for rule in rules:
             keys = cell_keys({"ceiling": rule, "code": code}, config, grid.cells, [(s,) for s, _ in draws])
@@ -212,7 +207,7 @@ def _chunks(done: dict[str, Rows], grid: Grid, dynamics: list[str], rules: list[
             for i in range(0, len(todo), chunk_cells):
                 part = todo[i:i + chunk_cells]
                 cells = tuple((c, *grid.cells[c], draws[c][1]) for c in part)
-                chunks.append(CeilingChunk(rule, d, config, cells, tuple(draws[c][0] for c in part),
+                chunks.append(CeilingChunk(rule, config, cells, tuple(draws[c][0] for c in part),
                                            tuple(keys[c] for c in part)))
     return wanted, chunks
 

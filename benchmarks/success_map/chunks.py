@@ -8,16 +8,16 @@ reset with the same seed and options.
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, linear_model
+from ballcatch_env import BallCatchConfig, BallCatchVectorEnv
 
 from ..episodes import run_episodes
+from .job import split_cells
 from .specs import ControllerSpec
 
 __all__ = ["COLUMNS", "CSV_COLUMNS", "TIMING_COLUMNS", "Chunk", "ChunkCancelled", "run_chunk"]
@@ -44,10 +44,8 @@ class Chunk:
     Attributes
     ----------
     controller : ControllerSpec
-    dynamics : str
-        ``"linear"`` or ``"nonlinear"``.
     config : BallCatchConfig
-        The plant's env config.
+        The plant's env config (its ``dynamics`` names the plant).
     cells : tuple
         ``(cell_index, p_z0, p_x0, v_bz)`` per cell.
     seeds : tuple
@@ -57,11 +55,15 @@ class Chunk:
     """
 
     controller: ControllerSpec
-    dynamics: str
     config: BallCatchConfig
     cells: tuple[tuple[int, float, float, float], ...]
     seeds: tuple[tuple[int, ...], ...]
     keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant, ``"linear"`` or ``"nonlinear"`` (the config's)."""
+        return self.config.dynamics
 
     @property
     def label(self) -> str:
@@ -78,9 +80,7 @@ class Chunk:
 
     def split(self, k: int) -> tuple[Chunk, Chunk]:
         """The first ``k`` cells and the rest, each cell with its own seeds and key."""
-        head = dataclasses.replace(self, cells=self.cells[:k], seeds=self.seeds[:k], keys=self.keys[:k])
-        rest = dataclasses.replace(self, cells=self.cells[k:], seeds=self.seeds[k:], keys=self.keys[k:])
-        return head, rest
+        return split_cells(self, k)
 
 
 def _contiguous_runs(seeds: list[int]) -> list[tuple[int, int]]:
@@ -116,13 +116,10 @@ def _check_stop(stop: threading.Event | None) -> None:
 
 
 def _run_batch(chunk: Chunk, episodes: list, stop: threading.Event | None = None) -> Rows:
-    from .workers import controller_for
+    from .workers import CACHE, controller_for
 
-    nominal = linear_model(chunk.config.nominal())  # the prior: never the world's true parameters
-    policy = controller_for(chunk.controller, chunk.dynamics, chunk.config, nominal)
-    clock = bool(getattr(policy, "observe_time", False))  # a clock agent sees the time left
-    config = chunk.config.replace(observe_time=clock)
-    env = BallCatchVectorEnv(num_envs=len(episodes), **config.to_dict())
+    policy = controller_for(chunk.controller, chunk.config)
+    env = BallCatchVectorEnv(num_envs=len(episodes), **CACHE.env_kwargs(chunk.config, policy))
     cells = np.array([ep[0][1:] for ep in episodes])  # (n, 3): p_z0, p_x0, v_bz
     res = run_episodes(env, policy, seed=episodes[0][3],
                        options={"p_z0": cells[:, 0], "p_x0": cells[:, 1], "v_bz": cells[:, 2]},

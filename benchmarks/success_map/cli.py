@@ -14,20 +14,17 @@ import logging
 import os
 import sys
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ballcatch_env import DYNAMICS, BallCatchConfig
-
-from ..interrupts import closed_stdout, interrupts_raise, stopped
+from ..interrupts import job_status, printed
 from ..markdown import command_line
-from .executors import CHUNK_THREAD, EXECUTORS, PROGRESS, ChunkFailures, ExecutorUnavailable
+from .executors import CHUNK_THREAD, EXECUTORS, JOB_INPUT_ERRORS, PROGRESS, ChunkFailures
 from .plan import Plan, csv_list, parse_env_kwargs
 from .run import BenchmarkResult, Execution, run_benchmark
-from .specs import DEFAULT_CONTROLLERS, parse_spec
-from .store import OutputBusy
+from .specs import DEFAULT_CONTROLLERS
 from .summary import format_table
 from .zoo_runs import merge_run_env, policy_out_dir, run_env_kwargs
 
@@ -115,20 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _available(names: Sequence[str], dynamics: list[str], env_kwargs: dict[str, Any]) -> list[str]:
-    """The controllers of ``names`` that can be built for the run's plants; warns about the others."""
-    try:
-        configs = [BallCatchConfig(**env_kwargs, dynamics=d) for d in dynamics if d in DYNAMICS]
-    except (TypeError, ValueError):
-        configs = []  # Plan.build reports the bad config
-    out = []
-    for name in names:
-        try:
-            parse_spec(name).resolve(configs or ["linear"])
-            out.append(name)
-        except ImportError as exc:
-            print(f"{PROG}: warning: leaving out {name}: {exc}", file=sys.stderr)
-    return out
+def _leave_out(implicit: Sequence[str]) -> Callable[[str, ImportError], None]:
+    """:meth:`Plan.build`'s ``on_unavailable``: a controller of ``implicit`` (the default or
+    preset set) that cannot be built is left out with a warning; any other raises."""
+    def leave_out(name: str, exc: ImportError) -> None:
+        if name not in implicit:
+            raise exc
+        print(f"{PROG}: warning: leaving out {name}: {exc}", file=sys.stderr)
+
+    return leave_out
 
 
 @contextmanager
@@ -199,11 +191,12 @@ def _plan_args(args: argparse.Namespace, argv: Sequence[str] | None) -> dict[str
     if runs:
         dynamics, env_kwargs = merge_run_env(runs, dynamics, _given(argv, "dynamics"), env_kwargs,
                                              args.env_kwargs is not None or args.world is not None)
-    controllers = (_available(args.implicit_controllers, dynamics, env_kwargs)
-                   if args.implicit_controllers is not None else csv_list(args.controllers))
+    implicit = args.implicit_controllers
+    controllers = implicit if implicit is not None else csv_list(args.controllers)
     return {"grid": args.grid, "controllers": controllers + list(args.policy), "dynamics": dynamics,
             "episodes_per_cell": args.episodes_per_cell, "seed": args.seed, "env_kwargs": env_kwargs,
-            "chunk_cells": args.chunk_cells, "normalize": not args.no_normalize}
+            "chunk_cells": args.chunk_cells, "normalize": not args.no_normalize,
+            "on_unavailable": None if implicit is None else _leave_out(implicit)}
 
 
 def _default_out(args: argparse.Namespace, plan: Plan) -> None:
@@ -267,28 +260,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.path.append(os.getcwd())
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
-    try:
-        with interrupts_raise(), _progress_lines(not args.no_progress):
+    def job() -> tuple[Plan, BenchmarkResult] | None:
+        with _progress_lines(not args.no_progress):
             if args.sweep is not None:
-                return _run_sweep(args, argv)
+                _run_sweep(args, argv)
+                return None
             plan = _plan(args, argv)
-            result = run_benchmark(plan, args.out, Execution(args.executor, args.workers, args.ray_address),
-                                   progress=not args.no_progress, plots=not args.no_plots,
-                                   ceiling=args.ceiling, command=command_line(PROG, argv))
-    except (ValueError, TypeError, ImportError, FileNotFoundError, OutputBusy, ExecutorUnavailable) as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except ChunkFailures as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
-    except (OSError, KeyboardInterrupt) as exc:
-        return stopped(PROG, exc, Path(args.out or MAIN_OUT) / "cells")
-    try:
-        _report(result, args.out, plan)
-        sys.stdout.flush()
-    except BrokenPipeError:
-        return closed_stdout()
-    return 0
+            execution = Execution(args.executor, args.workers, args.ray_address)
+            return plan, run_benchmark(plan, args.out, execution, progress=not args.no_progress,
+                                       plots=not args.no_plots, ceiling=args.ceiling,
+                                       command=command_line(PROG, argv))
+
+    status, done = job_status(PROG, job, lambda: Path(args.out or MAIN_OUT) / "cells",
+                              (*JOB_INPUT_ERRORS, ImportError, FileNotFoundError), (ChunkFailures,))
+    if done is None:
+        return status
+    plan, result = done
+    return printed(lambda: _report(result, args.out, plan))
 
 
 def cli() -> int:

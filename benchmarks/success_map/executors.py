@@ -37,10 +37,11 @@ from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, kernels
 from ..interrupts import restore_handlers_after
 from . import workers as _workers
 from .chunks import Chunk, Rows
-from .store import ResultStore
+from .store import OutputBusy, ResultStore
 from .workers import init_worker, run_chunk_task, warm_up_task
 
-__all__ = ["EXECUTORS", "PROGRESS", "ChunkFailures", "ExecutorUnavailable", "LocalPool", "check_executor",
+__all__ = ["EXECUTORS", "JOB_INPUT_ERRORS", "PROGRESS", "ChunkFailures", "ExecutorUnavailable", "LocalPool",
+           "check_executor",
            "compile_env_loops", "run_chunks", "take_piece"]
 
 logger = logging.getLogger(__name__)
@@ -74,6 +75,11 @@ class ChunkFailures(RuntimeError):
 
 class ExecutorUnavailable(RuntimeError):
     """The executor cannot start (e.g. no Ray cluster at ``--ray-address``)."""
+
+
+#: What a grid job raises, before any work, on input it cannot run (exit status 2 of its
+#: command line, :func:`benchmarks.interrupts.job_status`).
+JOB_INPUT_ERRORS: tuple[type[BaseException], ...] = (ValueError, TypeError, OutputBusy, ExecutorUnavailable)
 
 
 def check_executor(executor: str, workers: int | None) -> int:
@@ -147,14 +153,14 @@ class LocalPool:
     ----------
     workers : int
         Total local workers including this process (>= 2).
-    warm : list of (ControllerSpec, dynamics, BallCatchConfig)
-        Controllers to build ahead.
+    warm : list of (ControllerSpec, BallCatchConfig)
+        Controllers to build ahead, each with its plant's config.
     plots : bool
         Also import matplotlib ahead: the heatmaps are drawn in these processes
         (:meth:`submit`) while this one writes the tables.
     """
 
-    def __init__(self, workers: int, warm: list[tuple[Any, str, Any]], plots: bool = False) -> None:
+    def __init__(self, workers: int, warm: list[tuple[Any, Any]], plots: bool = False) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 2:
             raise ValueError(f"a LocalPool needs workers >= 2, got {workers!r}")
         self.workers = workers
@@ -359,13 +365,17 @@ def compile_env_loops(configs: Sequence[BallCatchConfig]) -> float:
 def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local", workers: int = 1,
                ray_address: str | None = None, progress: bool = True,
                on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
-               pool: LocalPool | None = None, desc: str = "success map", unit: str = " episodes") -> int:
+               pool: LocalPool | None = None, desc: str = "success map", unit: str = " episodes",
+               stored: dict[str, Rows] | None = None) -> int:
     """Run chunks (of any job kind, :class:`.job.GridChunk`) and store each as soon as it
     finishes; returns the number stored.
 
     ``workers`` counts this process (a worker thread): ``workers - 1`` processes are
     spawned, or ``pool``'s are used. ``on_chunk_done(chunk, rows)`` is called after each
     chunk is stored. ``desc`` names the progress bar and ``unit`` what it counts.
+    ``stored`` (cell key -> rows, what :meth:`.store.ResultStore.load` gave at the start)
+    gets each stored row too, so the job's outputs come from memory, not from a second
+    read of the store.
 
     Raises
     ------
@@ -381,7 +391,7 @@ def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local",
     else:
         results = _local(chunks, min(workers, len(chunks)), pool)
     failures: list[tuple[Chunk, str]] = []
-    stored = 0
+    n_stored = 0
     with tqdm(total=sum(c.n_episodes for c in chunks), unit=unit, disable=not progress,
               desc=desc, leave=False) as bar:
         for chunk, rows, error in results:
@@ -391,10 +401,13 @@ def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local",
                 failures.append((chunk, error))
             else:
                 store.write(chunk, rows)
-                stored += 1
+                n_stored += 1
+                if stored is not None:
+                    for row in rows:
+                        stored.setdefault(row["cell_key"], []).append(row)
                 if on_chunk_done is not None:
                     on_chunk_done(chunk, rows)
             bar.update(chunk.n_episodes)
     if failures:
         raise ChunkFailures(failures)
-    return stored
+    return n_stored

@@ -28,7 +28,7 @@ from typing import Any
 
 from .builtins import package_dir
 
-__all__ = ["ROW_CODE", "code_hash", "plugin_sources"]
+__all__ = ["ROW_CODE", "code_hash", "plugin_sources", "project_hash"]
 
 #: Files of ``benchmarks`` whose code decides a row, relative to the package.
 ROW_CODE = ("episodes.py", "success_map/chunks.py", "success_map/builtins.py", "success_map/specs.py",
@@ -44,8 +44,12 @@ def _hash_files(h: Any, root: Path | None, paths: list[Path]) -> None:
             h.update(p.read_bytes())
 
 
-def code_hash(extra: list[Path]) -> str:
-    """Hash of the project's row code (module docstring) and the ``extra`` files."""
+def project_hash() -> Any:
+    """The sha256 state after the project's row code (module docstring): read every file once.
+
+    :func:`code_hash` continues a copy of it, so a run that fingerprints several controllers
+    reads the project's sources and agents once (:func:`.specs.resolve_specs`).
+    """
     h = hashlib.sha256()
     for pkg in ("ballcatch_env", "controllers"):
         root = package_dir(pkg)
@@ -54,6 +58,16 @@ def code_hash(extra: list[Path]) -> str:
                                      and "__pycache__" not in p.parts])
     bench = package_dir("benchmarks")
     _hash_files(h, bench.parent, [bench / f for f in ROW_CODE])
+    return h
+
+
+def code_hash(extra: list[Path], project: Any = None) -> str:
+    """Hash of the project's row code (module docstring) and the ``extra`` files.
+
+    ``project`` is a :func:`project_hash` of this run (read now if not given); it is copied,
+    never changed.
+    """
+    h = (project_hash() if project is None else project).copy()
     _hash_files(h, None, extra)
     return h.hexdigest()[:16]
 

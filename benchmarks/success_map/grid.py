@@ -1,4 +1,9 @@
-"""Grids of initial conditions (p_z0, p_x0, v_bz) for the success-rate map.
+"""The inputs both grid jobs share (the map and the ceiling): the grid, seeds, env kwargs, plants, keys.
+
+:mod:`.plan` (the success map) and :mod:`.ceiling_job` (the ceiling) parse and check their
+inputs here and nowhere else: the grid of starts, the comma lists and ``K=V`` env kwargs of
+the command lines, the plants and their env configs, the integer checks, the seed of each
+episode and the store key of each cell.
 
 A grid is the Cartesian product of three axes of evenly spaced values. It is given
 either by a preset name (see :data:`PRESETS`) or by an explicit spec::
@@ -8,17 +13,29 @@ either by a preset name (see :data:`PRESETS`) or by an explicit spec::
 where each axis holds NUM evenly spaced values from START to STOP, both ends included
 (``numpy.linspace``). Cells are ordered v_bz-major, then p_z0, then p_x0, so that one
 v_bz slice of the map is a contiguous block of cells.
+
+Episode ``e`` of cell ``c`` (grid order) has seed
+``seed * SEED_STRIDE + c * episodes_per_cell + e``, the same for every job and plant.
 """
 
 from __future__ import annotations
 
+import ast
+import hashlib
+import json
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["AXES", "PRESETS", "Axis", "Grid", "parse_grid"]
+from ballcatch_env import DYNAMICS, BallCatchConfig
+
+__all__ = ["AXES", "FORMAT_VERSION", "PRESETS", "SEED_STRIDE", "Axis", "Grid", "as_grid", "cell_keys",
+           "check_int", "check_names", "csv_list", "parse_env_kwargs", "parse_grid", "plant_configs",
+           "seed_of"]
 
 AXES = ("p_z0", "p_x0", "v_bz")
 """Grid axes, in the order they appear in a spec and in :attr:`Grid.cells`' tuples."""
@@ -178,3 +195,146 @@ def parse_grid(spec: str) -> Grid:
     if missing:
         raise ValueError(f"grid spec {spec!r} lacks axis/axes {missing}; all of {AXES} are required")
     return Grid(axes["p_z0"], axes["p_x0"], axes["v_bz"])
+
+
+# ---------------------------------------------------------------- seeds
+SEED_STRIDE = 1_000_000
+#: Part of every store key: bump it when a stored result would mean something else.
+FORMAT_VERSION = 2
+
+
+def seed_of(seed: int, cell: int, episode: int, episodes_per_cell: int) -> int:
+    """Seed of episode ``episode`` of cell number ``cell`` under base seed ``seed``."""
+    return seed * SEED_STRIDE + cell * episodes_per_cell + episode
+
+
+# ---------------------------------------------------------------- text from the command lines
+def _split_top_level(text: str) -> list[str]:
+    parts, depth, cur = [], 0, []
+    for ch in text:
+        if ch in "([{":
+            depth += 1
+        elif ch in ")]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    if depth != 0:
+        raise ValueError(f"unbalanced brackets in {text!r}")
+    parts.append("".join(cur))
+    return [p for p in (q.strip() for q in parts) if p]
+
+
+def parse_env_kwargs(text: str | None) -> dict[str, Any]:
+    """Parse ``key=value,key=value`` into env keyword arguments.
+
+    Values are Python literals where they parse (``0.02``, ``(-1, 1)``), else strings
+    (``constraints=paper``). Commas inside brackets belong to the value.
+
+    Raises
+    ------
+    ValueError
+        On a malformed item or a repeated key.
+    """
+    if text is None or not text.strip():
+        return {}
+    out: dict[str, Any] = {}
+    for item in _split_top_level(text):
+        key, sep, value = item.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not key.isidentifier() or not value:
+            raise ValueError(f"malformed env kwarg {item!r}; expected key=value")
+        if key in out:
+            raise ValueError(f"env kwarg {key!r} given twice")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
+
+
+def csv_list(text: str) -> list[str]:
+    """The non-empty, stripped items of a comma-separated list (``"mpc, lqr"`` -> ``["mpc", "lqr"]``)."""
+    return [p.strip() for p in text.split(",") if p.strip()]
+
+
+# ---------------------------------------------------------------- checks
+def check_int(name: str, value: Any, low: int) -> int:
+    """``value`` if it is an int (not a bool) >= ``low``; else a ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def check_names(name: str, values: Any, allowed: Sequence[str]) -> tuple[str, ...]:
+    """``values`` as a tuple of distinct names from ``allowed`` (plants, rule sets).
+
+    Raises
+    ------
+    TypeError
+        If ``values`` is a string (one name is given as a one-item sequence).
+    ValueError
+        If it is empty, repeats a name or holds one not in ``allowed``.
+    """
+    if isinstance(values, str):
+        raise TypeError(f"{name} must be a sequence of names, not the string {values!r}")
+    values = tuple(values)
+    if not values or any(v not in allowed for v in values) or len(set(values)) != len(values):
+        raise ValueError(f"{name} must be distinct values from {tuple(allowed)}, got {list(values)}")
+    return values
+
+
+def as_grid(grid: str | Grid) -> Grid:
+    """A grid from a preset name or spec (:func:`.grid.parse_grid`), or the Grid given."""
+    grid = parse_grid(grid) if isinstance(grid, str) else grid
+    if not isinstance(grid, Grid):
+        raise TypeError(f"grid must be a spec string or a Grid, got {type(grid).__name__}")
+    return grid
+
+
+def plant_configs(dynamics: Sequence[str], env_kwargs: Mapping[str, Any] | None,
+                  ) -> tuple[BallCatchConfig, ...]:
+    """The env config of each plant: ``env_kwargs`` with ``dynamics=d``; built once per run.
+
+    Raises
+    ------
+    TypeError
+        If ``env_kwargs`` is not a mapping (or names a field the config lacks).
+    ValueError
+        If it names the plant (``dynamics``), or the config refuses a value.
+    """
+    if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
+        raise TypeError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
+    env_kwargs = dict(env_kwargs or {})
+    if "dynamics" in env_kwargs:
+        raise ValueError("give the plant with dynamics=..., not in env_kwargs")
+    check_names("dynamics", dynamics, DYNAMICS)
+    return tuple(BallCatchConfig(**env_kwargs, dynamics=d) for d in dynamics)
+
+
+# ---------------------------------------------------------------- store keys
+def _normalized(value: Any) -> Any:
+    if isinstance(value, bool) or isinstance(value, str):
+        return value
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, (tuple, list)):
+        return [_normalized(v) for v in value]
+    return value
+
+
+def cell_keys(job: Mapping[str, Any], config: BallCatchConfig, cells: Sequence[tuple[float, ...]],
+              seeds: Sequence[tuple[int, ...]]) -> list[str]:
+    """Store key per cell of one job on one plant: a hash of the job (``job``: what computes the
+    result and its code's fingerprint), the env config, the cell and its seeds."""
+    payload = {"format": FORMAT_VERSION, **job,
+               "config": {k: _normalized(v) for k, v in sorted(config.to_dict().items())}}
+    base = json.dumps(payload, sort_keys=True).encode()
+    keys = []
+    for cell, cell_seeds in zip(cells, seeds):
+        h = hashlib.sha256(base)
+        h.update(json.dumps({"cell": [float(v) for v in cell], "seeds": list(cell_seeds)}).encode())
+        keys.append(h.hexdigest()[:24])
+    return keys

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
-__all__ = ["GridChunk"]
+__all__ = ["GridChunk", "split_cells"]
 
 
 class GridChunk(Protocol):
@@ -16,9 +17,13 @@ class GridChunk(Protocol):
     so cutting a chunk (:meth:`split`) changes no result.
     """
 
-    dynamics: str
     cells: tuple[tuple[Any, ...], ...]
+    seeds: tuple[Any, ...]
     keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant (its env config's ``dynamics``)."""
 
     @property
     def label(self) -> str:
@@ -33,3 +38,14 @@ class GridChunk(Protocol):
 
     def run(self, stop: threading.Event | None = None) -> list[dict[str, Any]]:
         """The chunk's rows, each with its cell's key in ``cell_key``."""
+
+
+C = TypeVar("C")
+
+
+def split_cells(chunk: C, k: int) -> tuple[C, C]:
+    """A frozen dataclass chunk's first ``k`` cells and the rest, each cell with its own seeds
+    and key (the ``split`` of every job kind)."""
+    head = dataclasses.replace(chunk, cells=chunk.cells[:k], seeds=chunk.seeds[:k], keys=chunk.keys[:k])
+    rest = dataclasses.replace(chunk, cells=chunk.cells[k:], seeds=chunk.seeds[k:], keys=chunk.keys[k:])
+    return head, rest

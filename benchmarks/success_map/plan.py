@@ -13,119 +13,30 @@ plant, so maps are paired.
 
 from __future__ import annotations
 
-import ast
-import hashlib
-import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from ballcatch_env import DYNAMICS, BallCatchConfig
 
 from .chunks import Chunk
-from .grid import Grid, parse_grid
-from .specs import DEFAULT_CONTROLLERS, ControllerSpec, parse_spec
+from .grid import (
+    FORMAT_VERSION,
+    SEED_STRIDE,
+    Grid,
+    as_grid,
+    cell_keys,
+    check_int,
+    check_names,
+    csv_list,
+    parse_env_kwargs,
+    plant_configs,
+    seed_of,
+)
+from .specs import DEFAULT_CONTROLLERS, ControllerSpec, parse_spec, resolve_specs
 
+# The shared inputs (:mod:`.grid`) are named here too, where users of the plan import them.
 __all__ = ["FORMAT_VERSION", "SEED_STRIDE", "Plan", "cell_keys", "csv_list", "parse_env_kwargs", "seed_of"]
-
-SEED_STRIDE = 1_000_000
-#: Part of every store key: bump it when a stored result would mean something else.
-FORMAT_VERSION = 2
-
-
-def seed_of(seed: int, cell: int, episode: int, episodes_per_cell: int) -> int:
-    """Seed of episode ``episode`` of cell number ``cell`` under base seed ``seed``."""
-    return seed * SEED_STRIDE + cell * episodes_per_cell + episode
-
-
-# ---------------------------------------------------------------- env kwargs
-def _split_top_level(text: str) -> list[str]:
-    parts, depth, cur = [], 0, []
-    for ch in text:
-        if ch in "([{":
-            depth += 1
-        elif ch in ")]}":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append("".join(cur))
-            cur = []
-        else:
-            cur.append(ch)
-    if depth != 0:
-        raise ValueError(f"unbalanced brackets in {text!r}")
-    parts.append("".join(cur))
-    return [p for p in (q.strip() for q in parts) if p]
-
-
-def parse_env_kwargs(text: str | None) -> dict[str, Any]:
-    """Parse ``key=value,key=value`` into env keyword arguments.
-
-    Values are Python literals where they parse (``0.02``, ``(-1, 1)``), else strings
-    (``constraints=paper``). Commas inside brackets belong to the value.
-
-    Raises
-    ------
-    ValueError
-        On a malformed item or a repeated key.
-    """
-    if text is None or not text.strip():
-        return {}
-    out: dict[str, Any] = {}
-    for item in _split_top_level(text):
-        key, sep, value = item.partition("=")
-        key, value = key.strip(), value.strip()
-        if not sep or not key.isidentifier() or not value:
-            raise ValueError(f"malformed env kwarg {item!r}; expected key=value")
-        if key in out:
-            raise ValueError(f"env kwarg {key!r} given twice")
-        try:
-            out[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            out[key] = value
-    return out
-
-
-def csv_list(text: str) -> list[str]:
-    """The non-empty, stripped items of a comma-separated list (``"mpc, lqr"`` -> ``["mpc", "lqr"]``)."""
-    return [p.strip() for p in text.split(",") if p.strip()]
-
-
-def _normalized(value: Any) -> Any:
-    if isinstance(value, bool) or isinstance(value, str):
-        return value
-    if isinstance(value, (int, float)):
-        return float(value)
-    if isinstance(value, (tuple, list)):
-        return [_normalized(v) for v in value]
-    return value
-
-
-def _check_int(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return value
-
-
-def _sequence(name: str, value: Any) -> tuple:
-    if isinstance(value, str):
-        raise TypeError(f"{name} must be a sequence of names, not the string {value!r}")
-    return tuple(value)
-
-
-def cell_keys(job: Mapping[str, Any], config: BallCatchConfig, cells: Sequence[tuple[float, ...]],
-              seeds: Sequence[tuple[int, ...]]) -> list[str]:
-    """Store key per cell of one job on one plant: a hash of the job (``job``: what computes the
-    result and its code's fingerprint), the env config, the cell and its seeds."""
-    payload = {"format": FORMAT_VERSION, **job,
-               "config": {k: _normalized(v) for k, v in sorted(config.to_dict().items())}}
-    base = json.dumps(payload, sort_keys=True).encode()
-    keys = []
-    for cell, cell_seeds in zip(cells, seeds):
-        h = hashlib.sha256(base)
-        h.update(json.dumps({"cell": [float(v) for v in cell], "seeds": list(cell_seeds)}).encode())
-        keys.append(h.hexdigest()[:24])
-    return keys
-
 
 # ---------------------------------------------------------------- the plan
 @dataclass(frozen=True)
@@ -166,8 +77,12 @@ class Plan:
     def build(cls, grid: str | Grid = "default", controllers: Sequence[Any] = DEFAULT_CONTROLLERS,
               dynamics: Sequence[str] = ("linear",), episodes_per_cell: int = 1, seed: int = 0,
               env_kwargs: Mapping[str, Any] | None = None, chunk_cells: int | None = None,
-              normalize: bool = True) -> Plan:
+              normalize: bool = True,
+              on_unavailable: Callable[[str, ImportError], None] | None = None) -> Plan:
         """Validate the inputs, parse and resolve the controller specs; raises before any work.
+
+        Each spec is parsed and resolved once here (the project's files hashed once for all,
+        :func:`.specs.resolve_specs`); a spec resolved before keeps its fingerprint.
 
         Parameters
         ----------
@@ -182,6 +97,9 @@ class Plan:
         chunk_cells : int, optional
         normalize : bool
             Refuse agent zips without VecNormalize statistics (False: raw observations).
+        on_unavailable : callable, optional
+            ``on_unavailable(spec_text, error)`` for a controller that cannot be built
+            (ImportError), which is then left out; default: raise.
 
         Raises
         ------
@@ -190,28 +108,29 @@ class Plan:
         ImportError, FileNotFoundError
             If a controller cannot be built.
         """
-        grid = parse_grid(grid) if isinstance(grid, str) else grid
-        if not isinstance(grid, Grid):
-            raise TypeError(f"grid must be a spec string or a Grid, got {type(grid).__name__}")
-        dynamics = _sequence("dynamics", dynamics)
-        if not dynamics or any(d not in DYNAMICS for d in dynamics) or len(set(dynamics)) != len(dynamics):
-            raise ValueError(f"dynamics must be distinct values from {DYNAMICS}, got {list(dynamics)}")
-        specs = tuple(parse_spec(s, normalize) for s in _sequence("controllers", controllers))
+        grid = as_grid(grid)
+        dynamics = check_names("dynamics", dynamics, DYNAMICS)
+        if isinstance(controllers, str):
+            raise TypeError(f"controllers must be a sequence of names, not the string {controllers!r}")
+        specs = tuple(parse_spec(s, normalize) for s in controllers)
         if not specs:
             raise ValueError("no controllers to benchmark")
         labels = [s.label for s in specs]
         if len(set(labels)) != len(labels):
             raise ValueError(f"controller labels must be unique, got {labels}")
-        _check_int("episodes_per_cell", episodes_per_cell, 1)
-        _check_int("seed", seed, 0)
+        check_int("episodes_per_cell", episodes_per_cell, 1)
+        check_int("seed", seed, 0)
         if grid.n_cells * episodes_per_cell > SEED_STRIDE:
             raise ValueError(f"at most {SEED_STRIDE} episodes per map, "
                              f"got {grid.n_cells * episodes_per_cell}")
         chunk_cells = max(1, 64 // episodes_per_cell) if chunk_cells is None else chunk_cells
         if isinstance(chunk_cells, bool) or not isinstance(chunk_cells, int) or chunk_cells < 1:
             raise ValueError(f"chunk_cells must be a positive integer, got {chunk_cells!r}")
-        configs = _configs(grid, dynamics, env_kwargs)
-        specs = tuple(s.resolve(configs) for s in specs)
+        configs = plant_configs(dynamics, env_kwargs)
+        _check_bounds(grid, configs[0])
+        specs = resolve_specs(specs, configs, on_unavailable)
+        if not specs:
+            raise ValueError("no controllers to benchmark: none of them is available")
         return cls(grid, specs, dynamics, configs, episodes_per_cell, seed, chunk_cells,
                    dict(env_kwargs or {}))
 
@@ -255,7 +174,7 @@ class Plan:
                     todo = [i for i in range(begin, min(begin + self.chunk_cells, len(cells)))
                             if keys[i] not in complete]
                     if todo:
-                        chunks.append(Chunk(spec, d, self.config(d), tuple((i, *cells[i]) for i in todo),
+                        chunks.append(Chunk(spec, self.config(d), tuple((i, *cells[i]) for i in todo),
                                             tuple(seeds[i] for i in todo), tuple(keys[i] for i in todo)))
         return chunks
 
@@ -273,18 +192,10 @@ class Plan:
         }
 
 
-def _configs(grid: Grid, dynamics: tuple[str, ...], env_kwargs: Mapping[str, Any] | None,
-             ) -> tuple[BallCatchConfig, ...]:
-    if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
-        raise TypeError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
-    env_kwargs = dict(env_kwargs or {})
-    if "dynamics" in env_kwargs:
-        raise ValueError("give the plant with dynamics=..., not in env_kwargs")
-    configs = tuple(BallCatchConfig(**env_kwargs, dynamics=d) for d in dynamics)
-    c = configs[0]
-    for axis, limit in ((grid.p_z0, c.position_limit), (grid.p_x0, c.position_limit),
-                        (grid.v_bz, c.velocity_limit)):
+def _check_bounds(grid: Grid, config: BallCatchConfig) -> None:
+    """A grid axis past the env's failure bound would start episodes that end at once."""
+    for axis, limit in ((grid.p_z0, config.position_limit), (grid.p_x0, config.position_limit),
+                        (grid.v_bz, config.velocity_limit)):
         if max(abs(axis.start), abs(axis.stop)) > limit:
             raise ValueError(f"grid axis {axis.name} {axis.start}:{axis.stop} reaches past the "
                              f"failure bound +-{limit}")
-    return configs

@@ -127,6 +127,8 @@ def sweep_plans(sweep: Sweep, env_kwargs: Mapping[str, Any] | None = None, **pla
     if sweep.field in base:
         raise ValueError(f"{sweep.field!r} is swept; do not give it in the env kwargs too")
     ideal = Plan.build(env_kwargs={k: v for k, v in base.items() if k not in WORLD_FIELDS}, **plan_args)
+    # The ideal plan's specs, resolved once: each level checks them again without hashing.
+    plan_args = {**plan_args, "controllers": ideal.controllers, "on_unavailable": None}
     levels = []
     for level in sweep.levels:
         try:
@@ -209,7 +211,7 @@ def run_sweep(sweep: Sweep, ideal: Plan, levels: Sequence[Plan], out: str | Path
         chunks = _unique_chunks(plans, complete)
         pool = None
         if execution.executor == "local" and workers > 1 and len(chunks) > 1:
-            pool = LocalPool(workers, [(chunks[0].controller, chunks[0].dynamics, chunks[0].config)])
+            pool = LocalPool(workers, [(chunks[0].controller, chunks[0].config)])
         try:
             n_run = run_chunks(chunks, store, execution.executor, workers, execution.ray_address, progress,
                                pool=pool)

@@ -1,7 +1,7 @@
 """Run (or resume) a success map from its :class:`.plan.Plan` and write its outputs.
 
 Outputs in ``out``: ``episodes.csv`` (one row per episode), ``summary.json``, ``summary.txt``,
-``results.md`` (the table as markdown with the command and the machine, :mod:`.report`),
+``results.md`` (the table as markdown with the command and the machine, :mod:`.summary`),
 ``success_map_<plant>.png``, ``success_diff_<plant>.png`` and ``cells/`` (the resume
 store, :mod:`.store`: rerunning the same plan skips finished cells; any change of
 controller code, plant, env config, grid cell or seeds gives new keys and reruns them).
@@ -29,9 +29,8 @@ from .chunks import CSV_COLUMNS, Chunk, Rows
 from .executors import LocalPool, check_executor, compile_env_loops, run_chunks
 from .plan import Plan
 from .plots import plot_difference_maps, plot_gap_map, plot_success_maps, rate_maps
-from .report import results_markdown
 from .store import OutputLock, ResultStore, check_out, clear_stale, mark_stale
-from .summary import format_table, json_default, summarize, versions
+from .summary import format_table, json_default, results_markdown, summarize, versions
 from .vs_ceiling import (
     attach_ceiling,
     ceiling_masks,
@@ -139,7 +138,7 @@ def run_benchmark(plan: Plan, out: str | Path, execution: Execution | None = Non
         # take chunks from the front of the list) while this process plans.
         pool = None
         if execution.executor == "local" and workers > 1 and plan.n_chunks_max > 1:
-            first = (plan.controllers[0], plan.dynamics[0], plan.configs[0])
+            first = (plan.controllers[0], plan.configs[0])
             pool = LocalPool(workers, [first], plots=plots)
         try:
             return _MapRun(plan, out, store, execution, workers, pool, progress, plots, on_chunk_done,
@@ -180,7 +179,7 @@ class _MapRun:
         t_exec = time.perf_counter()
         ex = self.execution
         stats["chunks_run"] = run_chunks(chunks, self.store, ex.executor, self.workers, ex.ray_address,
-                                         self.progress, self.on_chunk_done, self.pool)
+                                         self.progress, self.on_chunk_done, self.pool, stored=stored)
         stats["execute_s"] = round(time.perf_counter() - t_exec, 3)
         ceiling = None
         if self.ceiling:
@@ -188,7 +187,7 @@ class _MapRun:
             ceiling = compute_plan_ceiling(plan, self.out, self.workers, self.progress, ex.executor,
                                            ex.ray_address)
             stats["ceiling_s"] = round(time.perf_counter() - t_ceiling, 3)
-        rows = _collect_rows(plan, self.store.load())
+        rows = _collect_rows(plan, stored)
         summary, files = self.write_outputs(rows, stats, ceiling)
         return BenchmarkResult(rows, summary, files, stats["chunks_run"], stats["cells_reused"],
                                stats["episodes_reused"])
@@ -228,7 +227,13 @@ class _MapRun:
 
 
 def _collect_rows(plan: Plan, stored: dict[str, Rows]) -> Rows:
-    """Every episode's row in plan order (plant, controller, cell, episode), labelled."""
+    """Every episode's row in plan order (plant, controller, cell, episode), labelled.
+
+    ``stored`` holds the rows the store had at the start and those this run stored (in
+    memory: the store is read once per run). ``episodes.csv`` is this second pass over
+    the rows, written from memory: it needs the plan's order, which chunks finishing in any
+    order and rows reused from an earlier run do not have, and it leaves out ``cell_key``.
+    """
     rows: Rows = []
     for d in plan.dynamics:
         for spec in plan.controllers:

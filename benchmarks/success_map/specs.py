@@ -30,7 +30,7 @@ import logging
 import os
 import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,9 +38,9 @@ from typing import Any
 from ballcatch_env import BallCatchConfig
 
 from .builtins import BUILTINS, DEFAULT_CONTROLLERS, Builtin, import_attr
-from .fingerprint import code_hash, plugin_sources
+from .fingerprint import code_hash, plugin_sources, project_hash
 
-__all__ = ["BUILTINS", "DEFAULT_CONTROLLERS", "Builtin", "ControllerSpec", "parse_spec",
+__all__ = ["BUILTINS", "DEFAULT_CONTROLLERS", "Builtin", "ControllerSpec", "parse_spec", "resolve_specs",
            "single_thread_torch"]
 
 logger = logging.getLogger(__name__)
@@ -90,12 +90,15 @@ class ControllerSpec:
     stats: str | None = None
     fingerprint: str | None = None
 
-    def resolve(self, plants: Sequence[str | BallCatchConfig] = ("linear",)) -> ControllerSpec:
+    def resolve(self, plants: Sequence[str | BallCatchConfig] = ("linear",),
+                project: Any = None) -> ControllerSpec:
         """Check now, in this process, that the controller can be built for ``plants``;
         returns the spec with its :attr:`fingerprint`.
 
         ``plants`` are plant names (a default config of each) or the run's env configs
-        (what the ``ppo`` builtin's choice of agent depends on).
+        (what the ``ppo`` builtin's choice of agent depends on). The fingerprint does not
+        depend on them: a spec that has one is checked again and returned as it is.
+        ``project`` is the run's :func:`.fingerprint.project_hash` (read here if not given).
 
         Raises
         ------
@@ -131,7 +134,9 @@ class ControllerSpec:
             for path in extra:
                 if not path.is_file():
                     raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
-        return dataclasses.replace(self, fingerprint=code_hash(extra))
+        if self.fingerprint is not None:
+            return self
+        return dataclasses.replace(self, fingerprint=code_hash(extra, project))
 
     def build(self, model: Any, plant: str | BallCatchConfig) -> Any:
         """The controller for a plant with model ``model`` (``env.unwrapped.model``);
@@ -158,6 +163,28 @@ def _configs(plants: Sequence[str | BallCatchConfig]) -> list[BallCatchConfig]:
     if isinstance(plants, (str, BallCatchConfig)):
         raise TypeError(f"plants must be a sequence of plant names or configs, got {plants!r}")
     return [p if isinstance(p, BallCatchConfig) else BallCatchConfig(dynamics=p) for p in plants]
+
+
+def resolve_specs(specs: Sequence[ControllerSpec], plants: Sequence[str | BallCatchConfig],
+                  on_unavailable: Callable[[str, ImportError], None] | None = None,
+                  ) -> tuple[ControllerSpec, ...]:
+    """:meth:`ControllerSpec.resolve` of each spec, the project's files read once for all.
+
+    A spec that cannot be built (ImportError) raises, or, with ``on_unavailable``, is left
+    out after ``on_unavailable(spec.text, error)`` (which may raise instead).
+    """
+    project = None
+    out = []
+    for spec in specs:
+        if spec.fingerprint is None and project is None:
+            project = project_hash()
+        try:
+            out.append(spec.resolve(plants, project))
+        except ImportError as exc:
+            if on_unavailable is None:
+                raise
+            on_unavailable(spec.text, exc)
+    return tuple(out)
 
 
 def parse_spec(spec: Any, normalize: bool = True) -> ControllerSpec:

@@ -1,8 +1,11 @@
-"""The summary of a success map: per (controller, plant) statistics, the text table, versions.
+"""The summary of a success map: per (controller, plant) statistics, the text and markdown tables.
 
 :data:`SUMMARY_FIELDS` lists the per-controller statistics in order, each a function of
 that controller's episode rows; a new column is one more entry there (and, for the
-text table, in :data:`TABLE_COLUMNS`).
+text table, in :data:`TABLE_COLUMNS`). :func:`format_table` is ``summary.txt``;
+:func:`results_markdown` is ``OUT/results.md``, the same records as markdown for the
+documentation to include, headed by the command, the machine and the run's date
+(:func:`benchmarks.markdown.fragment`).
 """
 
 from __future__ import annotations
@@ -14,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ..markdown import fragment, table
 from .grid import Grid
 
-__all__ = ["CEILING_COLUMNS", "SUMMARY_FIELDS", "TABLE_COLUMNS", "format_table", "json_default", "summarize",
-           "versions"]
+__all__ = ["CEILING_COLUMNS", "SUMMARY_FIELDS", "TABLE_COLUMNS", "format_table", "json_default",
+           "results_markdown", "summarize", "versions"]
 
 Rows = list[dict[str, Any]]
 _VERSION_PACKAGES = ("ballcatch", "numpy", "scipy", "gymnasium", "clarabel", "daqp", "torch",
@@ -160,3 +164,29 @@ def json_default(obj: Any) -> Any:
     if isinstance(obj, tuple):
         return list(obj)
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def results_markdown(summary: dict[str, Any], command: str) -> str:
+    """The markdown fragment of a run's ``summary.json`` content.
+
+    The columns of ``summary.txt`` (:data:`TABLE_COLUMNS`, and with the ceiling
+    :data:`CEILING_COLUMNS`), one row per (controller, plant).
+    """
+    results = summary["results"]
+    with_ceiling = any("ceiling" in r for r in results)
+    columns = TABLE_COLUMNS + (CEILING_COLUMNS if with_ceiling else ())
+    rows = [[fmt(r.get(key)) for _, key, fmt in columns] for r in results]
+    body = table([h for h, _, _ in columns], rows)
+    grid = summary["grid"]
+    run = summary.get("run", {})
+    note = (f"Grid `{grid['name']}` ({grid['spec']}), {summary['episodes_per_cell']} episode(s) per cell, "
+            f"seed {summary['seed']}; {run.get('workers', '?')} worker(s), {run.get('executor', 'local')} "
+            f"executor; {run.get('wall_time_s', 0):.0f} s end to end"
+            + (f", {run['compile_s']:.0f} s of it compiling the env loops (a first run)"
+               if run.get("compile_s", 0) >= 1 else "") + ".")
+    if with_ceiling:
+        ceiling = summary.get("ceiling", {})
+        bounds = ", ".join(f"{d} {c['eq15']['bound']}" for d, c in ceiling.items() if "eq15" in c)
+        note += (" The ceiling counts cells catchable at all under the rule sets eq15 and free "
+                 f"({bounds}); 'impossible' counts catches where it says none can be.")
+    return fragment(command, body, note, machine_line=run.get("machine"))

@@ -41,15 +41,15 @@ Rows = list[dict[str, Any]]
 
 def compute_plan_ceiling(plan: Plan, out: Path, workers: int | None, progress: bool, executor: str = "local",
                          ray_address: str | None = None) -> Rows:
-    """The ceiling of ``plan``'s grid, plants, seed and env config, into ``out`` (resumable)."""
+    """The ceiling of ``plan``'s grid, plants (its configs, as they are), seed and episodes per
+    cell, into ``out`` (resumable)."""
     # Here, not at the top: importing benchmarks.success_map imports no controller.
     from controllers.catch import RULE_SETS
 
-    from .ceiling_job import compute_ceiling
+    from .ceiling_job import ceiling_of
 
-    return compute_ceiling(out, grid=plan.grid, dynamics=plan.dynamics, rules=RULE_SETS, seed=plan.seed,
-                           env_kwargs=dict(plan.env_kwargs), episodes_per_cell=plan.episodes_per_cell,
-                           workers=workers, progress=progress, executor=executor, ray_address=ray_address)
+    return ceiling_of(out, plan.grid, plan.configs, RULE_SETS, plan.seed, plan.episodes_per_cell,
+                      workers=workers, progress=progress, executor=executor, ray_address=ray_address)
 
 
 def _by_cell(ceiling: Rows) -> dict[tuple[str, str], dict[int, dict[str, Any]]]:

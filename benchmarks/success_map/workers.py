@@ -1,9 +1,9 @@
 """What lives in each worker process: its controllers, its warm-up, the X_f hand-over, its exit.
 
 :class:`ControllerCache` is the one owner of the per-process state: the controllers built
-here (once per spec, plant and config) and the maximal admissible sets (the MPC's X_f)
-another process computed. A spawned worker's warm-up (:func:`warm_up_task`) builds the
-first controllers ahead of the chunks and returns the sets it computed;
+here (once per spec and plant config), each config's nominal model, and the maximal
+admissible sets (the MPC's X_f) another process computed. A spawned worker's warm-up
+(:func:`warm_up_task`) builds the first controllers ahead of the chunks and returns the sets it computed;
 :meth:`ControllerCache.hand_over` (the future's callback, in the main process) keeps them
 for the next controller built there, so X_f is computed once per run, not per process.
 
@@ -24,7 +24,7 @@ import time
 from concurrent.futures import Future
 from typing import Any
 
-from ballcatch_env import BallCatchConfig, BallCatchVectorEnv
+from ballcatch_env import BallCatchConfig, linear_model
 
 from .specs import ControllerSpec, single_thread_torch
 
@@ -44,10 +44,18 @@ def set_cache() -> Any:
 
 
 class ControllerCache:
-    """The controllers of this process and the terminal sets handed to it."""
+    """The controllers of this process, their plants' nominal models and the terminal sets
+    handed to it.
+
+    Each plant's :class:`ballcatch_env.BallCatchConfig` arrives in the chunks and is used as
+    itself: its nominal model (:meth:`model`) and the env kwargs of its batches
+    (:meth:`env_kwargs`) are made once per process.
+    """
 
     def __init__(self) -> None:
-        self._built: dict[tuple[ControllerSpec, str, BallCatchConfig], Any] = {}
+        self._built: dict[tuple[ControllerSpec, BallCatchConfig], Any] = {}
+        self._models: dict[BallCatchConfig, Any] = {}
+        self._env_kwargs: dict[tuple[BallCatchConfig, bool], dict[str, Any]] = {}
         self._sets: dict[str, Any] = {}
         self._lock = threading.Lock()
 
@@ -72,25 +80,41 @@ class ControllerCache:
         if sets:
             set_cache().add_admissible_sets(sets)
 
-    def get(self, spec: ControllerSpec, dynamics: str, config: BallCatchConfig, model: Any) -> Any:
-        """The controller of (spec, plant, config), built on first use."""
-        key = (spec, dynamics, config)
+    def model(self, config: BallCatchConfig) -> Any:
+        """The plant's nominal model (``env.unwrapped.model``): the prior, never the world's
+        true parameters."""
+        if config not in self._models:
+            self._models[config] = linear_model(config.nominal())
+        return self._models[config]
+
+    def env_kwargs(self, config: BallCatchConfig, policy: Any) -> dict[str, Any]:
+        """The env fields of a batch of ``policy`` on the plant: ``config``'s, with
+        ``observe_time`` on for a clock agent (it sees the time left)."""
+        clock = bool(getattr(policy, "observe_time", False))
+        key = (config, clock)
+        if key not in self._env_kwargs:
+            self._env_kwargs[key] = (config if config.observe_time == clock
+                                     else config.replace(observe_time=clock)).to_dict()
+        return self._env_kwargs[key]
+
+    def get(self, spec: ControllerSpec, config: BallCatchConfig) -> Any:
+        """The controller of (spec, plant config), built on first use."""
+        key = (spec, config)
         if key not in self._built:
             self._adopt_sets()
-            self._built[key] = spec.build(model, config)
+            self._built[key] = spec.build(self.model(config), config)
         return self._built[key]
 
-    def warm(self, jobs: list[tuple[ControllerSpec, str, BallCatchConfig]]) -> dict[str, Any]:
+    def warm(self, jobs: list[tuple[ControllerSpec, BallCatchConfig]]) -> dict[str, Any]:
         """Build the controllers of ``jobs`` ahead; returns the terminal sets computed here.
 
         Errors are left for the chunks to report.
         """
-        for spec, dynamics, config in jobs:
+        for spec, config in jobs:
             try:
-                model = BallCatchVectorEnv(num_envs=1, **config.to_dict()).model
-                self.get(spec, dynamics, config, model)
+                self.get(spec, config)
             except Exception as exc:  # noqa: BLE001 - the chunk that needs it raises again
-                logger.debug("warm-up of %s (%s) failed: %s", spec.text, dynamics, exc)
+                logger.debug("warm-up of %s (%s) failed: %s", spec.text, config.dynamics, exc)
         module = sys.modules.get("controllers._set_cache")
         return module.cached_admissible_sets() if module is not None else {}
 
@@ -98,9 +122,9 @@ class ControllerCache:
 CACHE = ControllerCache()
 
 
-def controller_for(spec: ControllerSpec, dynamics: str, config: BallCatchConfig, model: Any) -> Any:
+def controller_for(spec: ControllerSpec, config: BallCatchConfig) -> Any:
     """The chunk's controller from this process's cache, reset for new episodes."""
-    policy = CACHE.get(spec, dynamics, config, model)
+    policy = CACHE.get(spec, config)
     single_thread_torch()  # per thread: chunks may run in a fresh thread with a cached policy
     reset = getattr(policy, "reset", None)
     from controllers import Controller
@@ -110,7 +134,7 @@ def controller_for(spec: ControllerSpec, dynamics: str, config: BallCatchConfig,
     return policy
 
 
-def warm_up_task(jobs: list[tuple[ControllerSpec, str, BallCatchConfig]], plots: bool) -> dict[str, Any]:
+def warm_up_task(jobs: list[tuple[ControllerSpec, BallCatchConfig]], plots: bool) -> dict[str, Any]:
     """A spawned worker's first task: imports, the first controllers, matplotlib if plotting."""
     if plots:
         from .plots import warm_up as warm_up_plots

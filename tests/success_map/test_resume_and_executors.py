@@ -114,7 +114,7 @@ def test_process_pool_matches_inline(tmp_path):
 def _chunk(n_cells: int, episodes: int = 1):
     from benchmarks.success_map import Chunk
 
-    return Chunk(parse_spec("lqr"), "linear", BallCatchConfig(),
+    return Chunk(parse_spec("lqr"), BallCatchConfig(),
                  tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
                  tuple(tuple(range(i * episodes, (i + 1) * episodes)) for i in range(n_cells)),
                  tuple(f"k{i}" for i in range(n_cells)))
@@ -184,7 +184,7 @@ def test_warm_up_hands_its_terminal_set_to_this_process(monkeypatch):
     cache = workers_module.ControllerCache()
     monkeypatch.setattr(workers_module, "CACHE", cache)
     mpc, config = parse_spec("mpc").resolve(), BallCatchConfig()
-    pool = LocalPool(2, [(mpc, "linear", config)])
+    pool = LocalPool(2, [(mpc, config)])
     try:
         deadline = time.monotonic() + 120
         while not cache.pending_sets and time.monotonic() < deadline:
@@ -193,15 +193,14 @@ def test_warm_up_hands_its_terminal_set_to_this_process(monkeypatch):
         pool.close()
     assert cache.pending_sets
     sets_module.clear_admissible_sets()
-    model = linear_model(config)
     handed = cache.pending_sets
-    shared = cache.get(mpc, "linear", config, model)._shortcut_set  # adopts the handed-over sets first
+    shared = cache.get(mpc, config)._shortcut_set  # adopts the handed-over sets first
     assert not cache.pending_sets
     assert len(sets_module.cached_admissible_sets()) == handed  # built from them: nothing computed here
     sets_module.clear_admissible_sets()
     from controllers import MPCController
 
-    fresh = MPCController(model)._shortcut_set
+    fresh = MPCController(linear_model(config))._shortcut_set
     np.testing.assert_array_equal(shared.H, fresh.H)
     np.testing.assert_array_equal(shared.h, fresh.h)
 
