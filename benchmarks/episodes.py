@@ -1,4 +1,10 @@
-"""The one episode runner every job uses: the success map, the training evaluation, the figures.
+"""The one episode runner every job uses: the success map, the training evaluation, figures, speed scripts.
+
+The speed scripts that time controllers along closed loops (``intercept_speed``,
+``intercept_eval``, ``render_speed``) run their episodes here too; ``env_speed`` times the
+bare ``env.step`` with random actions (no policy, no episode bookkeeping), and the DAgger
+rollout (:func:`benchmarks.training.dagger.rollout`) gathers training states with the time
+left, which is not an evaluation.
 
 :func:`run_episodes` runs one episode per sub-env of a vector env in lockstep: sub-env i
 is reset with ``seed + i`` and the given options (scalars or one value per sub-env), the

@@ -3,9 +3,9 @@
 Runs :class:`controllers.intercept_nonlinear.NonlinearCatchPlanner` on
 ``BallCatchVectorEnv(dynamics="nonlinear", p_y0_range=(0, 0))`` from the grid's starts and
 counts catches (``info["is_success"]``) and catches within eq. 15 (episodes whose
-``constraint_violations`` stay 0). Prints the per-step compute (median, p95; wall and
-process CPU time of ``plan()``) beside the bare Clarabel solve time of the same steps, and
-writes one CSV row per cell.
+``constraint_violations`` stay 0), on the episode runner (:mod:`benchmarks.episodes`).
+Prints the per-step compute (median, p95; wall and process CPU time of ``plan()``) beside
+the bare Clarabel solve time of the same steps, and writes one CSV row per cell.
 
     python -m benchmarks.speed.intercept_eval --grid paper --workers 2 --out results/intercept_nl.csv
 """
@@ -17,6 +17,8 @@ import csv
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -24,15 +26,52 @@ from tqdm import tqdm
 from ballcatch_env import BallCatchVectorEnv
 from benchmarks.success_map.grid import parse_grid
 
+from ..episodes import run_episodes
+
 __all__ = ["run_cells", "main"]
 
 FIELDS = ("p_z0", "p_x0", "v_bz", "success", "in_eq15", "violations", "steps", "catch_time",
           "catch_speed", "min_distance", "fallbacks")
 
 
+class _Planners:
+    """One planner per episode behind one ``predict``, timing each ``plan()`` call.
+
+    The episode runner calls ``predict`` once per step with the observations of the episodes
+    still running; the per-row state it hands back is each row's episode number, so every
+    observation goes to its own episode's planner.
+    """
+
+    def __init__(self, planners: list, model: Any, steps_max: int) -> None:
+        self.planners, self.model, self.steps_max = planners, model, steps_max
+        self.step = 0
+        self.wall: list[float] = []
+        self.cpu: list[float] = []
+        self.bare: list[float] = []
+        self.last_info: list = []
+
+    def predict(self, obs: np.ndarray, state: np.ndarray | None = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        if np.ndim(obs) != 2:
+            raise ValueError("the planners take the batch of running episodes, not one observation")
+        rows = np.arange(len(obs)) if state is None else state
+        self.step = 0 if state is None else self.step + 1
+        actions = np.zeros((len(obs), 3), dtype=np.float32)
+        self.last_info = []
+        for j, i in enumerate(rows):
+            t0, c0 = time.perf_counter(), time.process_time()
+            plan = self.planners[i].plan(obs[j].astype(np.float64), self.steps_max - self.step)
+            self.wall.append(time.perf_counter() - t0)
+            self.cpu.append(time.process_time() - c0)
+            self.bare.append(plan.solve_time)
+            self.last_info.append(SimpleNamespace(fallback=plan.status == "fallback"))
+            actions[j] = np.clip(self.model.to_normalized(plan.u0), -1.0, 1.0)
+        return actions, rows
+
+
 def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs: dict | None = None
               ) -> tuple[list[dict], np.ndarray, np.ndarray, np.ndarray]:
-    """Run one episode per cell (rows p_z0, p_x0, v_bz) in one vector env.
+    """Run one episode per cell (rows p_z0, p_x0, v_bz) in one vector env, on the episode runner.
 
     Returns the per-cell rows, and per planning call its wall time, its process CPU time
     and the bare solve time (s). On a shared machine the CPU time is the steadier measure.
@@ -42,41 +81,21 @@ def run_cells(cells: np.ndarray, env_kwargs: dict | None = None, planner_kwargs:
     kwargs = {"dynamics": "nonlinear", "p_y0_range": (0.0, 0.0), **(env_kwargs or {})}
     n = len(cells)
     env = BallCatchVectorEnv(num_envs=n, **kwargs)
-    model = env.model
-    planners = [NonlinearCatchPlanner(model, **(planner_kwargs or {})) for _ in range(n)]
-    obs, _ = env.reset(seed=0, options={"p_z0": cells[:, 0], "p_x0": cells[:, 1], "v_bz": cells[:, 2]})
-    steps_max = env.max_episode_steps
-    live = np.ones(n, dtype=bool)
-    rows = [dict(zip(FIELDS[:3], map(float, c)), success=False, in_eq15=False, violations=0,
-                 steps=steps_max, catch_time=np.nan, catch_speed=np.nan, min_distance=np.inf,
-                 fallbacks=0) for c in cells]
-    wall, cpu, bare = [], [], []
-    for step in range(steps_max):
-        actions = np.zeros((n, 3), dtype=np.float32)
-        for i in np.flatnonzero(live):
-            t0, c0 = time.perf_counter(), time.process_time()
-            plan = planners[i].plan(obs[i].astype(np.float64), steps_max - step)
-            wall.append(time.perf_counter() - t0)
-            cpu.append(time.process_time() - c0)
-            bare.append(plan.solve_time)
-            rows[i]["fallbacks"] += plan.status == "fallback"
-            actions[i] = np.clip(model.to_normalized(plan.u0), -1.0, 1.0)
-        obs, _, term, trunc, info = env.step(actions)
-        for i in np.flatnonzero(live):
-            r = rows[i]
-            r["min_distance"] = min(r["min_distance"], float(info["distance"][i]))
-            r["violations"] = int(info["constraint_violations"][i])
-            if term[i] or trunc[i]:
-                live[i] = False
-                r["steps"] = step + 1
-                r["success"] = bool(info["is_success"][i])
-                r["in_eq15"] = r["success"] and r["violations"] == 0
-                if r["success"]:
-                    r["catch_time"] = float(info["catch_time"][i])
-                    r["catch_speed"] = float(info["catch_speed"][i])
-        if not live.any():
-            break
-    return rows, np.array(wall), np.array(cpu), np.array(bare)
+    policy = _Planners([NonlinearCatchPlanner(env.model, **(planner_kwargs or {})) for _ in range(n)],
+                       env.model, env.max_episode_steps)
+    res = run_episodes(env, policy, seed=0,
+                       options={"p_z0": cells[:, 0], "p_x0": cells[:, 1], "v_bz": cells[:, 2]})
+    env.close()
+    rows = []
+    for i, c in enumerate(cells):
+        success = bool(res.success[i])
+        violations = int(res.constraint_violations[i])
+        rows.append({**dict(zip(FIELDS[:3], map(float, c))), "success": success,
+                     "in_eq15": success and violations == 0, "violations": violations,
+                     "steps": int(res.steps[i]), "catch_time": float(res.catch_time[i]),
+                     "catch_speed": float(res.catch_speed[i]), "min_distance": float(res.min_distance[i]),
+                     "fallbacks": int(res.fallbacks[i])})
+    return rows, np.array(policy.wall), np.array(policy.cpu), np.array(policy.bare)
 
 
 def _chunk(args):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import numpy as np
 
@@ -20,30 +21,42 @@ from ballcatch_env import BallCatchEnv
 from controllers import InterceptMPC
 
 from ..cli_help import plain
+from ..episodes import SingleEnvBatch, run_episodes
 from ..success_map.grid import parse_grid
 
 
+class _Timed:
+    """``predict`` of an InterceptMPC, timed, with each step's kind and bare solve time recorded."""
+
+    def __init__(self, ctrl: InterceptMPC, rec: dict[str, list]) -> None:
+        self.ctrl, self.rec = ctrl, rec
+        self.last_info: list = []
+
+    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        t0 = time.perf_counter()
+        out = self.ctrl.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+        self.rec["predict"].append(time.perf_counter() - t0)
+        self.last_info = self.ctrl.last_info
+        step = self.last_info[0]
+        self.rec["solve"].append(step.solve_time)
+        self.rec["kind"].append(step.status if step.episode_step else f"{step.status} (first step)")
+        return out
+
+
 def run(grid: str, every: int, selection: str, dynamics: str = "linear") -> dict[str, np.ndarray]:
-    """Closed loops of InterceptMPC from every ``every``-th cell: per-step predict and bare solve times."""
+    """Closed loops of InterceptMPC from every ``every``-th cell, on the episode runner
+    (:func:`benchmarks.episodes.run_episodes`): per-step predict and bare solve times."""
     env = BallCatchEnv(p_y0_range=(0.0, 0.0), dynamics=dynamics)
     ctrl = InterceptMPC(env.model, **({"selection": selection} if dynamics == "linear" else {}))
     rec: dict[str, list] = {"predict": [], "solve": [], "kind": [], "caught": [], "speed": []}
+    policy, batch = _Timed(ctrl, rec), SingleEnvBatch(env)
     for z, x, v in parse_grid(grid).cells[::every]:
-        obs, _ = env.reset(seed=0, options={"p_z0": z, "p_x0": x, "v_bz": v})
         ctrl.reset()
-        done, info = False, {}
-        while not done:
-            t0 = time.perf_counter()
-            action, _ = ctrl.predict(obs)
-            rec["predict"].append(time.perf_counter() - t0)
-            step = ctrl.last_info[0]
-            rec["solve"].append(step.solve_time)
-            rec["kind"].append(step.status if step.episode_step else f"{step.status} (first step)")
-            obs, _, term, trunc, info = env.step(action)
-            done = term or trunc
-        rec["caught"].append(bool(info.get("is_success")) and info["constraint_violations"] == 0)
-        if info.get("is_success"):
-            rec["speed"].append(info["catch_speed"])
+        res = run_episodes(batch, policy, seed=0, options={"p_z0": z, "p_x0": x, "v_bz": v})
+        rec["caught"].append(bool(res.success[0]) and res.constraint_violations[0] == 0)
+        if res.success[0]:
+            rec["speed"].append(float(res.catch_speed[0]))
     return {k: np.array(v) for k, v in rec.items()}
 
 

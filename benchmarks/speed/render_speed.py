@@ -27,6 +27,7 @@ from ballcatch_env.rendering import Renderer, rotation
 from controllers import LQRController
 
 from ..cli_help import plain
+from ..episodes import SingleEnvBatch, run_episodes
 
 ENV_ID = "BallCatch-v0"
 
@@ -82,17 +83,11 @@ class MatplotlibFigure:
 def record_episodes(n: int, seed: int) -> list[Episode]:
     env = gym.make(ENV_ID)
     policy = LQRController(env.unwrapped.model)
-    episodes = []
+    episodes, batch = [], SingleEnvBatch(env)
     for i in range(n):
-        obs, _ = env.reset(seed=seed + i)
-        states = [obs]
-        done = False
-        while not done:
-            obs, _, term, trunc, _ = env.step(policy.predict(obs)[0])
-            states.append(obs)
-            done = term or trunc
-        episodes.append(Episode(np.asarray(states, dtype=np.float64), float(-states[0][5]),
-                                env.unwrapped.config.dt))
+        res = run_episodes(batch, policy, seed=seed + i, record=True)
+        states = res.states[0, :res.steps[0] + 1]
+        episodes.append(Episode(states, float(-states[0][5]), env.unwrapped.config.dt))
     env.close()
     return episodes
 
@@ -132,17 +127,16 @@ def env_fps(episodes: int, seed: int) -> tuple[float, int]:
     """step + render through gym.make (wrappers, the env's own renderer) under clipped LQR."""
     env = gym.make(ENV_ID, render_mode="rgb_array")
     policy = LQRController(env.unwrapped.model)
-    frames, t0 = 0, time.perf_counter()
-    for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
+    frames, batch = 0, SingleEnvBatch(env)
+
+    def render() -> None:  # a frame after the reset and after every step
+        nonlocal frames
         env.render()
         frames += 1
-        done = False
-        while not done:
-            obs, _, term, trunc, _ = env.step(policy.predict(obs)[0])
-            env.render()
-            frames += 1
-            done = term or trunc
+
+    t0 = time.perf_counter()
+    for i in range(episodes):
+        run_episodes(batch, policy, seed=seed + i, on_step=render)
     env.close()
     return frames / (time.perf_counter() - t0), frames
 
