@@ -11,8 +11,7 @@ import pytest
 from ballcatch_env import BallCatchConfig, BallCatchEnv, BallCatchVectorEnv
 from benchmarks.ceiling import catchable
 from benchmarks.ceiling.__main__ import main as ceiling_main
-from benchmarks.ceiling.cells import CSV_COLUMNS, compute_ceiling, read_ceiling
-from benchmarks.success_map.ceiling_job import CeilingChunk
+from benchmarks.success_map.ceiling_job import CSV_COLUMNS, CeilingChunk, compute_ceiling, read_ceiling
 from benchmarks.success_map.grid import parse_grid
 from controllers import InterceptMPC, LQRController, MPCController
 

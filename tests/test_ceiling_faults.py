@@ -15,10 +15,8 @@ from pathlib import Path
 import pytest
 from processes import children, gone_within
 
-import benchmarks.ceiling.cells as cells_module
 import benchmarks.success_map.ceiling_job as job_module
 from benchmarks.ceiling.__main__ import main as ceiling_main
-from benchmarks.ceiling.cells import compute_ceiling
 from benchmarks.figures.cli import main as figures_main
 from benchmarks.success_map.store import OutputBusy, OutputLock
 
@@ -27,13 +25,13 @@ KW = {"grid": SMALL, "rules": ["eq15"], "env_kwargs": {"p_y0_range": (0, 0)}, "w
 
 
 def test_a_stored_row_missing_a_field_is_recomputed(tmp_path, caplog):
-    rows = compute_ceiling(tmp_path, **KW)
+    rows = job_module.compute_ceiling(tmp_path, **KW)
     files = sorted((tmp_path / "ceiling_cells").glob("*.csv"))
     head, *rest = files[0].read_text().splitlines(keepends=True)
     i = head.rstrip("\n").split(",").index("bound")
     files[0].write_text(",".join(c for j, c in enumerate(head.rstrip("\n").split(",")) if j != i) + "\n"
                         + "".join(rest))
-    again = compute_ceiling(tmp_path, **KW)  # was: KeyError on every rerun
+    again = job_module.compute_ceiling(tmp_path, **KW)  # was: KeyError on every rerun
     assert again == rows
     assert "damaged result file" in caplog.text and "recomputed" in caplog.text
     assert ceiling_main(["--grid", SMALL, "--rules", "eq15", "--env-kwargs", "p_y0_range=(0,0)",
@@ -41,11 +39,11 @@ def test_a_stored_row_missing_a_field_is_recomputed(tmp_path, caplog):
 
 
 def test_a_second_run_into_the_same_out_is_refused_while_one_runs(tmp_path):
-    with OutputLock(tmp_path, cells_module.LOCK_NAME):
+    with OutputLock(tmp_path, job_module.LOCK_NAME):
         with pytest.raises(OutputBusy):
-            compute_ceiling(tmp_path, **KW)
+            job_module.compute_ceiling(tmp_path, **KW)
     with OutputLock(tmp_path):  # the success map's own lock (ballcatch-benchmark --ceiling) is apart
-        compute_ceiling(tmp_path, **KW)
+        job_module.compute_ceiling(tmp_path, **KW)
 
 
 def test_result_files_get_the_umasks_mode_through_unique_temporary_files(tmp_path, monkeypatch):
@@ -54,7 +52,7 @@ def test_result_files_get_the_umasks_mode_through_unique_temporary_files(tmp_pat
     monkeypatch.setattr(job_module, "atomic_write", lambda p, t: names.append(Path(p).name) or real(p, t))
     old = os.umask(0o022)
     try:
-        compute_ceiling(tmp_path, **KW)
+        job_module.compute_ceiling(tmp_path, **KW)
     finally:
         os.umask(old)
     assert "ceiling.csv" in names  # through atomic_write: a unique temporary name, not .ceiling.csv.tmp
@@ -68,7 +66,7 @@ def test_workers_are_capped_at_the_cores(tmp_path, monkeypatch, caplog):
                         seen.append(workers))
     monkeypatch.setattr(job_module.ResultStore, "load", lambda self: {})
     with pytest.raises(KeyError):  # nothing computed (the stub): the CSV cannot be assembled
-        compute_ceiling(tmp_path, **{**KW, "workers": 100})
+        job_module.compute_ceiling(tmp_path, **{**KW, "workers": 100})
     assert seen == [os.cpu_count() or 1]
     assert "more than the" in caplog.text
 

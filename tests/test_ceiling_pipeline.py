@@ -14,8 +14,7 @@ import time
 import pytest
 
 from benchmarks.ceiling.__main__ import main as ceiling_main
-from benchmarks.ceiling.cells import LOCK_NAME, compute_ceiling
-from benchmarks.success_map.ceiling_job import COLUMNS, STORE_NAME, CeilingChunk
+from benchmarks.success_map.ceiling_job import COLUMNS, LOCK_NAME, STORE_NAME, CeilingChunk, compute_ceiling
 from benchmarks.success_map.store import OutputLock, ResultStore
 
 SMALL = "p_z0=-2:2:3,p_x0=-1:1:3,v_bz=0:4:2"

@@ -18,8 +18,8 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, start_state
 
-from ..ceiling.cells import compute_ceiling
 from ..cli_help import plain
+from ..success_map.ceiling_job import compute_ceiling
 from ..success_map.grid import parse_grid
 
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from map_helpers import read_csv, run
 
-from benchmarks.ceiling.cells import read_ceiling
 from benchmarks.success_map import main, parse_grid
+from benchmarks.success_map.ceiling_job import read_ceiling
 from benchmarks.success_map.plots import outline_segments
 from benchmarks.success_map.summary import format_table
 from benchmarks.success_map.vs_ceiling import attach_ceiling, ceiling_masks, clean_catch_maps, gap_cells
