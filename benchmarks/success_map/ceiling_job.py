@@ -19,7 +19,7 @@ import math
 import os
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,7 @@ from .chunks import ChunkCancelled
 from .executors import check_executor, run_chunks
 from .fingerprint import code_hash
 from .grid import Grid, as_grid, cell_keys, check_int, check_names, plant_configs, seed_of
-from .job import split_cells
+from .job import CellChunk
 from .store import OutputLock, ResultStore
 
 __all__ = ["COLUMNS", "CSV_COLUMNS", "LOCK_NAME", "STORE_NAME", "CeilingChunk", "ceiling_of", "cell_p_y0",
@@ -56,33 +56,20 @@ Rows = list[dict[str, Any]]
 
 
 @dataclass(frozen=True)
-class CeilingChunk:
+class CeilingChunk(CellChunk):
     """Some cells of the ceiling of one (plant, rule set); a :class:`.job.GridChunk`.
+
+    ``CeilingChunk(config, cells, seeds, keys, rules=rule)``: the fields of
+    :class:`.job.CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz, p_y0)``, ``seeds``
+    per cell the seed of its first episode, which drew its p_y0) and the rule set.
 
     Attributes
     ----------
     rules : str
         A rule set of :data:`controllers.catch.RULE_SETS`.
-    config : BallCatchConfig
-        The plant's env config (its ``dynamics`` names the plant).
-    cells : tuple
-        ``(cell_index, p_z0, p_x0, v_bz, p_y0)`` per cell.
-    seeds : tuple
-        Per cell, the seed of its first episode (which drew its p_y0).
-    keys : tuple
-        Per cell, its key in the store.
     """
 
-    rules: str
-    config: BallCatchConfig
-    cells: tuple[tuple[int, float, float, float, float], ...]
-    seeds: tuple[int, ...]
-    keys: tuple[str, ...]
-
-    @property
-    def dynamics(self) -> str:
-        """The plant (the config's)."""
-        return self.config.dynamics
+    rules: str = field(kw_only=True)
 
     @property
     def label(self) -> str:
@@ -91,10 +78,6 @@ class CeilingChunk:
     @property
     def n_episodes(self) -> int:
         return len(self.cells)
-
-    def split(self, k: int) -> tuple[CeilingChunk, CeilingChunk]:
-        """The first ``k`` cells and the rest."""
-        return split_cells(self, k)
 
     def run(self, stop: threading.Event | None = None) -> Rows:
         """One row per cell (keys of :data:`COLUMNS`); raises :class:`.chunks.ChunkCancelled`
@@ -207,8 +190,8 @@ def _chunks(done: dict[str, Rows], grid: Grid, configs: Sequence[BallCatchConfig
             for i in range(0, len(todo), chunk_cells):
                 part = todo[i:i + chunk_cells]
                 cells = tuple((c, *grid.cells[c], draws[c][1]) for c in part)
-                chunks.append(CeilingChunk(rule, config, cells, tuple(draws[c][0] for c in part),
-                                           tuple(keys[c] for c in part)))
+                chunks.append(CeilingChunk(config, cells, tuple(draws[c][0] for c in part),
+                                           tuple(keys[c] for c in part), rules=rule))
     return wanted, chunks
 
 

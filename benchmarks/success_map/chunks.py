@@ -9,15 +9,15 @@ reset with the same seed and options.
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ballcatch_env import BallCatchConfig, BallCatchVectorEnv
+from ballcatch_env import BallCatchVectorEnv
 
 from ..episodes import run_episodes
-from .job import split_cells
+from .job import CellChunk
 from .specs import ControllerSpec
 
 __all__ = ["COLUMNS", "CSV_COLUMNS", "TIMING_COLUMNS", "Chunk", "ChunkCancelled", "run_chunk"]
@@ -38,32 +38,19 @@ Rows = list[dict[str, Any]]
 
 
 @dataclass(frozen=True)
-class Chunk:
+class Chunk(CellChunk):
     """A unit of work: some cells, all their episodes, one controller, one plant.
+
+    ``Chunk(config, cells, seeds, keys, controller=spec)``: the fields of
+    :class:`.job.CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz)``, ``seeds`` per
+    cell the tuple of its episodes' seeds) and the controller.
 
     Attributes
     ----------
     controller : ControllerSpec
-    config : BallCatchConfig
-        The plant's env config (its ``dynamics`` names the plant).
-    cells : tuple
-        ``(cell_index, p_z0, p_x0, v_bz)`` per cell.
-    seeds : tuple
-        Per cell, the tuple of its episodes' seeds.
-    keys : tuple
-        Per cell, its key in the resume store.
     """
 
-    controller: ControllerSpec
-    config: BallCatchConfig
-    cells: tuple[tuple[int, float, float, float], ...]
-    seeds: tuple[tuple[int, ...], ...]
-    keys: tuple[str, ...]
-
-    @property
-    def dynamics(self) -> str:
-        """The plant, ``"linear"`` or ``"nonlinear"`` (the config's)."""
-        return self.config.dynamics
+    controller: ControllerSpec = field(kw_only=True)
 
     @property
     def label(self) -> str:
@@ -77,10 +64,6 @@ class Chunk:
     @property
     def n_episodes(self) -> int:
         return sum(len(s) for s in self.seeds)
-
-    def split(self, k: int) -> tuple[Chunk, Chunk]:
-        """The first ``k`` cells and the rest, each cell with its own seeds and key."""
-        return split_cells(self, k)
 
 
 def _contiguous_runs(seeds: list[int]) -> list[tuple[int, int]]:

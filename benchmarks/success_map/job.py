@@ -1,12 +1,16 @@
-"""What the executors and the store need of a chunk, whatever its job kind (map or ceiling)."""
+"""What the executors and the store need of a chunk, whatever its job kind (map or ceiling), and
+the part of a chunk both kinds share (:class:`CellChunk`)."""
 
 from __future__ import annotations
 
 import dataclasses
 import threading
+from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
-__all__ = ["GridChunk", "split_cells"]
+from ballcatch_env import BallCatchConfig
+
+__all__ = ["CellChunk", "GridChunk", "split_cells"]
 
 
 class GridChunk(Protocol):
@@ -40,12 +44,45 @@ class GridChunk(Protocol):
         """The chunk's rows, each with its cell's key in ``cell_key``."""
 
 
-C = TypeVar("C")
+C = TypeVar("C", bound="CellChunk")
 
 
 def split_cells(chunk: C, k: int) -> tuple[C, C]:
-    """A frozen dataclass chunk's first ``k`` cells and the rest, each cell with its own seeds
-    and key (the ``split`` of every job kind)."""
+    """A chunk's first ``k`` cells and the rest, each cell with its own seeds and key."""
     head = dataclasses.replace(chunk, cells=chunk.cells[:k], seeds=chunk.seeds[:k], keys=chunk.keys[:k])
     rest = dataclasses.replace(chunk, cells=chunk.cells[k:], seeds=chunk.seeds[k:], keys=chunk.keys[k:])
     return head, rest
+
+
+@dataclass(frozen=True)
+class CellChunk:
+    """Some cells of one grid job on one plant, each with its seeds and store key.
+
+    The fields both job kinds share; :class:`.chunks.Chunk` adds its ``controller`` and
+    :class:`.ceiling_job.CeilingChunk` its ``rules`` (keyword fields), each its ``run``.
+
+    Attributes
+    ----------
+    config : BallCatchConfig
+        The plant's env config (its ``dynamics`` names the plant).
+    cells : tuple
+        Per cell, a tuple whose first item is the cell's index in the grid.
+    seeds : tuple
+        Per cell, its seeds.
+    keys : tuple
+        Per cell, its key in the resume store.
+    """
+
+    config: BallCatchConfig
+    cells: tuple[tuple[Any, ...], ...]
+    seeds: tuple[Any, ...]
+    keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant, ``"linear"`` or ``"nonlinear"`` (the config's)."""
+        return self.config.dynamics
+
+    def split(self: C, k: int) -> tuple[C, C]:
+        """The first ``k`` cells and the rest (:func:`split_cells`)."""
+        return split_cells(self, k)

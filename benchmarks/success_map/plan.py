@@ -174,8 +174,9 @@ class Plan:
                     todo = [i for i in range(begin, min(begin + self.chunk_cells, len(cells)))
                             if keys[i] not in complete]
                     if todo:
-                        chunks.append(Chunk(spec, self.config(d), tuple((i, *cells[i]) for i in todo),
-                                            tuple(seeds[i] for i in todo), tuple(keys[i] for i in todo)))
+                        chunks.append(Chunk(self.config(d), tuple((i, *cells[i]) for i in todo),
+                                            tuple(seeds[i] for i in todo), tuple(keys[i] for i in todo),
+                                            controller=spec))
         return chunks
 
     def to_dict(self) -> dict[str, Any]:

@@ -114,10 +114,9 @@ def test_process_pool_matches_inline(tmp_path):
 def _chunk(n_cells: int, episodes: int = 1):
     from benchmarks.success_map import Chunk
 
-    return Chunk(parse_spec("lqr"), BallCatchConfig(),
-                 tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
+    return Chunk(BallCatchConfig(), tuple((i, 0.0, 0.0, 3.0) for i in range(n_cells)),
                  tuple(tuple(range(i * episodes, (i + 1) * episodes)) for i in range(n_cells)),
-                 tuple(f"k{i}" for i in range(n_cells)))
+                 tuple(f"k{i}" for i in range(n_cells)), controller=parse_spec("lqr"))
 
 
 def test_take_piece_cuts_the_tail_finer_and_loses_no_cell():
