@@ -18,12 +18,12 @@ from the cell's (p_z0, p_x0, v_bz); p_y0 (and observation noise, if configured) 
 from the seed (:func:`.plan.seed_of`), the same for every controller and plant, so maps
 are paired. Success is the env's ``info["is_success"]``.
 
-Modules: :mod:`.plan` (the run plan), :mod:`.grid`, :mod:`.specs` (controller specs),
-:mod:`.chunks` (a unit of work and how it runs), :mod:`.workers` (per-process state),
-:mod:`.executors`, :mod:`.store` (resume store, lock, outputs), :mod:`.summary`,
-:mod:`.plots`, :mod:`.run`, :mod:`.cli`; :mod:`.job` (what any chunk offers the executors
-and the store), :mod:`.ceiling_job` (the ceiling as a second job kind on the same
-pipeline) and :mod:`.vs_ceiling` (the map against its ceiling).
+Modules: :mod:`.plan` (the run plan), :mod:`.grid` (the grid and the other inputs both grid
+jobs share), :mod:`.specs` (controller specs), :mod:`.chunks` (what any grid job's unit of
+work is; the map's chunk and how it runs), :mod:`.workers` (per-process state),
+:mod:`.executors`, :mod:`.store` (resume store, lock, outputs), :mod:`.summary` (the
+tables), :mod:`.plots`, :mod:`.run`, :mod:`.cli`; :mod:`.ceiling_job` (the ceiling as a
+second job kind on the same pipeline) and :mod:`.vs_ceiling` (the map against its ceiling).
 """
 
 from .chunks import COLUMNS, CSV_COLUMNS, TIMING_COLUMNS, Chunk

@@ -28,11 +28,10 @@ from controllers.catch import RULE_SETS
 from controllers.catch.start import catchable, nonlinear_bound
 
 from ..files import atomic_write, csv_text, output_dir
-from .chunks import ChunkCancelled
+from .chunks import CellChunk, ChunkCancelled
 from .executors import check_executor, run_chunks
 from .fingerprint import code_hash
 from .grid import Grid, as_grid, cell_keys, check_int, check_names, plant_configs, seed_of
-from .job import CellChunk
 from .store import OutputLock, ResultStore
 
 __all__ = ["COLUMNS", "CSV_COLUMNS", "LOCK_NAME", "STORE_NAME", "CeilingChunk", "ceiling_of", "cell_p_y0",
@@ -57,10 +56,10 @@ Rows = list[dict[str, Any]]
 
 @dataclass(frozen=True)
 class CeilingChunk(CellChunk):
-    """Some cells of the ceiling of one (plant, rule set); a :class:`.job.GridChunk`.
+    """Some cells of the ceiling of one (plant, rule set); a :class:`.chunks.GridChunk`.
 
     ``CeilingChunk(config, cells, seeds, keys, rules=rule)``: the fields of
-    :class:`.job.CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz, p_y0)``, ``seeds``
+    :class:`.chunks.CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz, p_y0)``, ``seeds``
     per cell the seed of its first episode, which drew its p_y0) and the rule set.
 
     Attributes

@@ -1,26 +1,104 @@
-"""A chunk of the success map (some cells, one controller, one plant) and how it runs.
+"""Chunks: what any grid job's unit of work is, and the success map's chunk and how it runs.
 
-All episodes of a chunk go through one :class:`ballcatch_env.BallCatchVectorEnv` batch
-(:func:`benchmarks.episodes.run_episodes`), each sub-env pinned to its cell's initial
-condition and seeded with its episode's seed; the episodes equal those of single envs
-reset with the same seed and options.
+:class:`GridChunk` is what the executors and the store need of a chunk, whatever its job
+kind (map or ceiling); :class:`CellChunk` holds the part both kinds share. A map
+:class:`Chunk` is some cells, one controller, one plant. All episodes of a chunk go through
+one :class:`ballcatch_env.BallCatchVectorEnv` batch (:func:`benchmarks.episodes.run_episodes`),
+each sub-env pinned to its cell's initial condition and seeded with its episode's seed; the
+episodes equal those of single envs reset with the same seed and options.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from ballcatch_env import BallCatchVectorEnv
+from ballcatch_env import BallCatchConfig, BallCatchVectorEnv
 
 from ..episodes import run_episodes
-from .job import CellChunk
 from .specs import ControllerSpec
 
-__all__ = ["COLUMNS", "CSV_COLUMNS", "TIMING_COLUMNS", "Chunk", "ChunkCancelled", "run_chunk"]
+__all__ = ["COLUMNS", "CSV_COLUMNS", "TIMING_COLUMNS", "CellChunk", "Chunk", "ChunkCancelled", "GridChunk",
+           "run_chunk", "split_cells"]
+
+class GridChunk(Protocol):
+    """A unit of grid work: some cells of one job (a controller or a rule set) on one plant.
+
+    :class:`.chunks.Chunk` (episodes of a controller) and :class:`.ceiling_job.CeilingChunk`
+    (the ceiling under a rule set) are the two kinds. Each cell has its own seeds and key,
+    so cutting a chunk (:meth:`split`) changes no result.
+    """
+
+    cells: tuple[tuple[Any, ...], ...]
+    seeds: tuple[Any, ...]
+    keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant (its env config's ``dynamics``)."""
+
+    @property
+    def label(self) -> str:
+        """The job's name (a controller label, ``ceiling-<rules>``); names the chunk's store file."""
+
+    @property
+    def n_episodes(self) -> int:
+        """Rows the chunk gives."""
+
+    def split(self, k: int) -> tuple[GridChunk, GridChunk]:
+        """The first ``k`` cells and the rest."""
+
+    def run(self, stop: threading.Event | None = None) -> list[dict[str, Any]]:
+        """The chunk's rows, each with its cell's key in ``cell_key``."""
+
+
+C = TypeVar("C", bound="CellChunk")
+
+
+def split_cells(chunk: C, k: int) -> tuple[C, C]:
+    """A chunk's first ``k`` cells and the rest, each cell with its own seeds and key."""
+    head = dataclasses.replace(chunk, cells=chunk.cells[:k], seeds=chunk.seeds[:k], keys=chunk.keys[:k])
+    rest = dataclasses.replace(chunk, cells=chunk.cells[k:], seeds=chunk.seeds[k:], keys=chunk.keys[k:])
+    return head, rest
+
+
+@dataclass(frozen=True)
+class CellChunk:
+    """Some cells of one grid job on one plant, each with its seeds and store key.
+
+    The fields both job kinds share; :class:`.chunks.Chunk` adds its ``controller`` and
+    :class:`.ceiling_job.CeilingChunk` its ``rules`` (keyword fields), each its ``run``.
+
+    Attributes
+    ----------
+    config : BallCatchConfig
+        The plant's env config (its ``dynamics`` names the plant).
+    cells : tuple
+        Per cell, a tuple whose first item is the cell's index in the grid.
+    seeds : tuple
+        Per cell, its seeds.
+    keys : tuple
+        Per cell, its key in the resume store.
+    """
+
+    config: BallCatchConfig
+    cells: tuple[tuple[Any, ...], ...]
+    seeds: tuple[Any, ...]
+    keys: tuple[str, ...]
+
+    @property
+    def dynamics(self) -> str:
+        """The plant, ``"linear"`` or ``"nonlinear"`` (the config's)."""
+        return self.config.dynamics
+
+    def split(self: C, k: int) -> tuple[C, C]:
+        """The first ``k`` cells and the rest (:func:`split_cells`)."""
+        return split_cells(self, k)
+
 
 # Column name -> type, in CSV order. ``cell_key`` identifies the cell's configuration in
 # the resume store (it is dropped from episodes.csv).
@@ -42,7 +120,7 @@ class Chunk(CellChunk):
     """A unit of work: some cells, all their episodes, one controller, one plant.
 
     ``Chunk(config, cells, seeds, keys, controller=spec)``: the fields of
-    :class:`.job.CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz)``, ``seeds`` per
+    :class:`CellChunk` (``cells`` as ``(cell_index, p_z0, p_x0, v_bz)``, ``seeds`` per
     cell the tuple of its episodes' seeds) and the controller.
 
     Attributes

@@ -367,7 +367,7 @@ def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local",
                on_chunk_done: Callable[[Chunk, Rows], None] | None = None,
                pool: LocalPool | None = None, desc: str = "success map", unit: str = " episodes",
                stored: dict[str, Rows] | None = None) -> int:
-    """Run chunks (of any job kind, :class:`.job.GridChunk`) and store each as soon as it
+    """Run chunks (of any job kind, :class:`.chunks.GridChunk`) and store each as soon as it
     finishes; returns the number stored.
 
     ``workers`` counts this process (a worker thread): ``workers - 1`` processes are

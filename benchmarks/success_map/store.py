@@ -32,8 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from ..files import atomic_write, csv_text, output_dir
-from .chunks import COLUMNS, Rows
-from .job import GridChunk
+from .chunks import COLUMNS, GridChunk, Rows
 
 __all__ = ["STALE_MARKER", "OutputBusy", "OutputLock", "ResultStore", "check_out", "clear_stale",
            "mark_stale", "parse_row"]

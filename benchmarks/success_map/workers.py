@@ -150,7 +150,7 @@ def warm_up_task(jobs: list[tuple[ControllerSpec, BallCatchConfig]], plots: bool
 
 def run_chunk_task(chunk: Any, sys_path: list[str] | None = None) -> list[dict[str, Any]]:
     """Worker entry point: the rows of ``chunk.run()`` (any job kind's chunk, see
-    :class:`.job.GridChunk`); ``sys_path`` entries are added so plug-in modules import on Ray."""
+    :class:`.chunks.GridChunk`); ``sys_path`` entries are added so plug-in modules import on Ray."""
     for p in sys_path or []:
         if p not in sys.path:
             sys.path.append(p)
