@@ -4,7 +4,11 @@
   raises :class:`Terminated` (a ``KeyboardInterrupt``) in the main thread, so a run stops
   through the same ``finally`` blocks (workers stopped, partial files removed) either way.
 - :func:`interrupt_status`: the exit status for one: 130 for SIGINT, 143 for SIGTERM
-  (128 + the signal, what a shell reports for a process the signal ended).
+  (128 + the signal, what a shell reports for a process the signal ended). The signal that
+  arrived first decides, also where a library turned the exception into a plain
+  ``KeyboardInterrupt`` (Ray's ``ray.wait`` does).
+- :func:`signals_deferred`: within it, SIGINT and SIGTERM are recorded, not raised, so that a
+  shutdown in progress (Ray's) is not cut in half.
 - :func:`stopped`: the one line and status of a resumable run that an interrupt or a write
   error stopped.
 - :func:`closed_stdout`: the status when stdout is a pipe whose reader left (``| head``):
@@ -23,7 +27,7 @@ from contextlib import contextmanager
 from typing import Any
 
 __all__ = ["SIGPIPE_STATUS", "Terminated", "closed_stdout", "interrupt_status", "interrupts_raise",
-           "restore_handlers_after", "stopped"]
+           "restore_handlers_after", "signals_deferred", "stopped"]
 
 #: Exit status of a command whose stdout reader went away.
 SIGPIPE_STATUS = 128 + 13
@@ -33,8 +37,13 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like Ctrl-C's KeyboardInterrupt."""
 
 
-def _raise_terminated(signum: int, frame: Any) -> None:
-    raise Terminated
+#: The signals received within :func:`interrupts_raise`, in order.
+_received: list[int] = []
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    _received.append(signum)
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
 
 @contextmanager
@@ -49,8 +58,9 @@ def interrupts_raise() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
-    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    _received.clear()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous_int = signal.signal(signal.SIGINT, _raise_interrupt)
     try:
         yield
     finally:
@@ -72,8 +82,53 @@ def restore_handlers_after(fn: Any, *args: Any, **kwargs: Any) -> Any:
                 signal.signal(s, handler)
 
 
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """The first SIGINT or SIGTERM within the block is recorded, not raised (main thread only).
+
+    On leaving, the handlers are put back and a recorded signal is then raised as the handler
+    in place before raises it (:func:`interrupts_raise`'s: KeyboardInterrupt / Terminated),
+    unless the block is left by an exception already (the run is stopping anyway). A second
+    signal within the block goes to that handler at once: pressing Ctrl-C again insists.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    late: list[int] = []
+    saved: dict[int, Any] = {}
+
+    def record(signum: int, frame: Any) -> None:
+        if not late:
+            late.append(signum)
+        else:
+            _deliver(saved[signum], signum)
+
+    saved.update({s: signal.signal(s, record) for s in (signal.SIGINT, signal.SIGTERM)})
+    raising = True
+    try:
+        yield
+        raising = False
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+        if late and not raising:
+            _deliver(saved[late[0]], late[0])
+
+
+def _deliver(handler: Any, signum: int) -> None:
+    """Run ``handler`` (a signal's saved handler) for ``signum``, or send the signal again
+    when it is the default action or ignored."""
+    if callable(handler):
+        handler(signum, None)
+    else:
+        os.kill(os.getpid(), signum)
+
+
 def interrupt_status(exc: KeyboardInterrupt) -> int:
-    """130 for Ctrl-C (SIGINT), 143 for SIGTERM (:class:`Terminated`)."""
+    """130 for Ctrl-C (SIGINT), 143 for SIGTERM: the first signal :func:`interrupts_raise`
+    received, else by the exception's type (:class:`Terminated` is SIGTERM's)."""
+    if _received:
+        return 128 + _received[0]
     return 128 + (signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
 
 

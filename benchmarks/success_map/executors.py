@@ -26,7 +26,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from typing import Any
 
 import numpy as np
@@ -34,9 +34,10 @@ from tqdm.auto import tqdm
 
 from ballcatch_env import BallCatchConfig, BallCatchVectorEnv, kernels
 
-from ..interrupts import restore_handlers_after
+from ..interrupts import restore_handlers_after, signals_deferred
 from . import workers as _workers
 from .chunks import Chunk, Rows
+from .ray_start import import_ray, init_ray
 from .store import ResultStore
 from .workers import init_worker, run_chunk_task, warm_up_task
 
@@ -49,6 +50,8 @@ PROGRESS = logging.getLogger("benchmarks.success_map.progress")
 
 #: Seconds an interrupted run waits for its in-process chunk to stop (it checks after each step).
 INLINE_STOP_S = 2.0
+#: Seconds an interrupted run waits for Ray to settle its cancelled tasks on a cluster it leaves running.
+RAY_CANCEL_WAIT_S = 10.0
 #: Name of the thread that runs chunks in the main process.
 CHUNK_THREAD = "ballcatch-chunk"
 
@@ -290,19 +293,14 @@ def _local(chunks: list[Chunk], workers: int, pool: LocalPool | None = None) -> 
 
 
 def _ray(chunks: list[Chunk], address: str | None) -> Iterator[Outcome]:
-    try:
-        import ray
-    except ImportError as exc:
-        raise ImportError("--executor ray needs the optional 'ray' extra: "
-                          "pip install 'ballcatch[ray]'") from exc
+    ray = import_ray()
     started = False
+    local = address in (None, "", "local")
     pending: dict[Any, Chunk] = {}
     if not ray.is_initialized():
-        local = address in (None, "", "local")
         try:
             # "local": a new Ray for this run, never a cluster some other program started here
-            restore_handlers_after(ray.init, address="local" if local else address,
-                                   include_dashboard=False, log_to_driver=False)
+            restore_handlers_after(init_ray, ray, "local" if local else address)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             if local:
                 raise ExecutorUnavailable(f"could not start a local Ray: {exc}") from None
@@ -310,6 +308,10 @@ def _ray(chunks: list[Chunk], address: str | None) -> Iterator[Outcome]:
                 f"no Ray cluster at --ray-address {address} ({str(exc).splitlines()[0]}); start one with "
                 "'ray start --head' (then --ray-address auto), or leave --ray-address out to run on a "
                 "local Ray started for this run") from None
+        except KeyboardInterrupt:  # a signal while Ray started: init_ray raised it once Ray was up
+            with signals_deferred():
+                ray.shutdown()
+            raise
         started = True
     try:
         task = ray.remote(num_cpus=1)(run_chunk_task)
@@ -324,10 +326,15 @@ def _ray(chunks: list[Chunk], address: str | None) -> Iterator[Outcome]:
                 except Exception as exc:  # noqa: BLE001 - RayTaskError wraps the worker's error
                     yield chunk, None, f"{type(exc).__name__}: {exc}"
     finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
-        if started:
-            ray.shutdown()
+        with signals_deferred():  # a second signal must not cut the cleanup in half
+            if pending and not (started and local):
+                # A cluster that outlives the run: cancel this run's tasks there, and let Ray settle
+                # the cancellations before the driver disconnects.
+                for ref in pending:
+                    ray.cancel(ref, force=True)
+                ray.wait(list(pending), num_returns=len(pending), timeout=RAY_CANCEL_WAIT_S)
+            if started:
+                ray.shutdown()  # a local Ray ends with its workers and their tasks: no cancel first
 
 
 def compile_env_loops(configs: Sequence[BallCatchConfig]) -> float:
@@ -382,8 +389,9 @@ def run_chunks(chunks: list[Chunk], store: ResultStore, executor: str = "local",
         results = _local(chunks, min(workers, len(chunks)), pool)
     failures: list[tuple[Chunk, str]] = []
     stored = 0
+    # closing: an interrupt in this loop stops the workers at once, not when the traceback is freed
     with tqdm(total=sum(c.n_episodes for c in chunks), unit=unit, disable=not progress,
-              desc=desc, leave=False) as bar:
+              desc=desc, leave=False) as bar, closing(results):
         for chunk, rows, error in results:
             if error is not None:
                 logger.error("chunk of %d cell(s) (%s, %s) failed:\n%s", len(chunk.cells),
