@@ -14,6 +14,10 @@
 - :func:`closed_stdout`: the status when stdout is a pipe whose reader left (``| head``):
   141 (128 + SIGPIPE), and stdout pointed at ``os.devnull`` so that the interpreter's
   final flush raises no second BrokenPipeError.
+- :func:`std_streams_open`: a standard stream the parent closed (``cmd >&-``) is opened on
+  ``os.devnull``, so that the output goes nowhere instead of raising (Python leaves
+  ``sys.stdout`` None then), and no file the run opens takes the free descriptor 1 or 2
+  (where anything written to stdout or stderr would land in it).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from contextlib import contextmanager
 from typing import Any
 
 __all__ = ["SIGPIPE_STATUS", "Terminated", "closed_stdout", "interrupt_status", "interrupts_raise",
-           "restore_handlers_after", "signals_deferred", "stopped"]
+           "restore_handlers_after", "signals_deferred", "std_streams_open", "stopped"]
 
 #: Exit status of a command whose stdout reader went away.
 SIGPIPE_STATUS = 128 + 13
@@ -154,3 +158,18 @@ def closed_stdout() -> int:
     except (OSError, ValueError):
         pass
     return SIGPIPE_STATUS
+
+
+def std_streams_open() -> None:
+    """Open each of stdin, stdout and stderr that the parent left closed on ``os.devnull``
+    (its descriptor and its ``sys`` stream; module docstring)."""
+    for fd, name in ((0, "stdin"), (1, "stdout"), (2, "stderr")):
+        try:
+            os.fstat(fd)
+        except OSError:
+            devnull = os.open(os.devnull, os.O_RDONLY if fd == 0 else os.O_WRONLY)
+            if devnull != fd:
+                os.dup2(devnull, fd)
+                os.close(devnull)
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(fd, "r" if fd == 0 else "w", encoding="utf-8", closefd=False))

@@ -228,9 +228,27 @@ class SafetyFilter(Controller):
         out = self.policy.predict(observation, state=state, episode_start=episode_start,
                                   deterministic=deterministic)
         actions, state = out if isinstance(out, tuple) else (out, state)
-        actions = np.asarray(actions, dtype=np.float64).reshape(len(states), 3)
+        actions = self._policy_actions(actions, len(states))
         out = self._filter(states, actions).astype(np.float32)
         return (out if batched else out[0]), state
+
+    def _policy_actions(self, actions: Any, n: int) -> np.ndarray:
+        """The policy's actions as (n, 3) floats; a ValueError naming the policy if they are not
+        ``n`` finite 3-vectors (a NaN would pass the filter unfiltered, an inf become a bound)."""
+        name = type(self.policy).__name__
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"policy {name} returned actions that are not numbers: {actions!r}") from None
+        if a.size != 3 * n:
+            raise ValueError(f"policy {name} returned actions of shape {a.shape} for {n} observation(s); "
+                             f"expected ({n}, 3)")
+        a = a.reshape(n, 3)
+        bad = ~np.isfinite(a).all(axis=1)
+        if bad.any():
+            raise ValueError(f"policy {name} returned non-finite actions for row(s) "
+                             f"{np.flatnonzero(bad).tolist()}: {a[bad].tolist()}")
+        return a
 
     def control_batch(self, x: np.ndarray) -> np.ndarray:
         actions, _ = self.predict(x)

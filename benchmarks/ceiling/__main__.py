@@ -21,7 +21,7 @@ import time
 from collections.abc import Sequence
 
 from ..cli_help import plain
-from ..interrupts import closed_stdout, interrupts_raise, stopped
+from ..interrupts import closed_stdout, interrupts_raise, std_streams_open, stopped
 from ..success_map.ceiling_job import STORE_NAME, compute_ceiling
 from ..success_map.executors import ChunkFailures, ExecutorUnavailable
 from ..success_map.plan import csv_list, parse_env_kwargs
@@ -50,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 on bad input)."""
+    std_streams_open()
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")

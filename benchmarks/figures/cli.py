@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from ..cli_help import plain
 from ..files import output_dir
-from ..interrupts import closed_stdout, interrupt_status, interrupts_raise
+from ..interrupts import closed_stdout, interrupt_status, interrupts_raise, std_streams_open
 from . import intercept as fig_intercept
 from . import sets as fig_sets
 from . import trajectories as fig_trajectories
@@ -161,6 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``--out`` that is a file); 130 / 143 when interrupted by SIGINT / SIGTERM (the figures
     written so far are kept); 141 when stdout's reader left (``| head``).
     """
+    std_streams_open()
     try:
         with interrupts_raise():
             run(argv)

@@ -21,7 +21,7 @@ from typing import Any
 
 from ballcatch_env import DYNAMICS, BallCatchConfig
 
-from ..interrupts import closed_stdout, interrupts_raise, stopped
+from ..interrupts import closed_stdout, interrupts_raise, std_streams_open, stopped
 from ..markdown import command_line
 from .executors import CHUNK_THREAD, EXECUTORS, PROGRESS, ChunkFailures, ExecutorUnavailable
 from .plan import Plan, csv_list, parse_env_kwargs
@@ -262,6 +262,7 @@ def _report(result: BenchmarkResult, out: str, plan: Plan) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ballcatch-benchmark``; returns the exit status (module docstring)."""
+    std_streams_open()
     args = parse_args(argv)
     if os.getcwd() not in sys.path:  # `--policy mymodule:attr` from the working directory
         sys.path.append(os.getcwd())

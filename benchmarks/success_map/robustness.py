@@ -100,7 +100,7 @@ def parse_sweep(text: str) -> Sweep:
             raise ValueError(f"sweep {text!r}: A and B must be finite")
         if not 1 <= n <= MAX_LEVELS:
             raise ValueError(f"sweep {text!r}: N must be in 1..{MAX_LEVELS}, got {n}")
-        if a > b or (n > 1 and a == b):
+        if a > b or (n > 1) != (a < b):  # N = 1 with A < B would sweep A alone, B dropped
             raise ValueError(f"sweep {text!r}: need A < B (or N = 1 and A = B), got A={a:g}, B={b:g}")
         levels: tuple[Any, ...] = tuple(float(v) for v in np.linspace(a, b, n)) if n > 1 else (a,)
     else:

@@ -13,20 +13,26 @@ output directories (``episodes.csv``, ``ceiling.csv``) and joined per plant and 
 
 ``python -m benchmarks.success_map.rules_table PAPER_DIR GENTLE_DIR`` prints the table and
 writes ``contact_speed_cdf.png`` (contact-speed CDF per controller, both plants, both rules)
-into GENTLE_DIR, or where ``--figure`` says.
+into GENTLE_DIR, or where ``--figure`` says. The two runs must be one comparison
+(:func:`check_pair`): the same grid, seed, episodes per cell, plants, controllers and env
+config but for the catch rule, PAPER_DIR without a contact-speed cap and GENTLE_DIR with one;
+else it says which field differs and exits 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["RULE_LABELS", "contact_speed_cdf", "format_rules", "main", "read_run", "rule_summary"]
+__all__ = ["RULE_LABELS", "check_pair", "contact_speed_cdf", "format_rules", "main", "read_run",
+           "rule_summary"]
 
 #: Display names of the two rules, in table order.
 RULE_LABELS = ("paper", "gentle")
@@ -47,6 +53,50 @@ def read_run(out: Path) -> tuple[Rows, Rows]:
         ceiling = [{**r, "cell": int(r["cell"]), "catchable": int(r["catchable"])}
                    for r in csv.DictReader(fh)]
     return episodes, ceiling
+
+
+def _summary(out: Path) -> dict[str, Any]:
+    path = Path(out) / "summary.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} missing: give the output directory of a success-map run")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path} cannot be read: {exc}") from None
+
+
+def check_pair(paper_dir: Path, gentle_dir: Path) -> None:
+    """Refuse two runs that are not one comparison of the two catch rules.
+
+    Raises
+    ------
+    ValueError
+        If the runs' ``summary.json`` differ in grid, seed, episodes per cell, plants,
+        controllers or an env config field other than ``catch_speed_max``, or if PAPER_DIR
+        has a contact-speed cap or GENTLE_DIR has none (the directories swapped).
+    FileNotFoundError
+        If a run has no ``summary.json``.
+    """
+    paper, gentle = _summary(paper_dir), _summary(gentle_dir)
+    same = {"grid": lambda s: s.get("grid", {}).get("spec"), "seed": lambda s: s.get("seed"),
+            "episodes_per_cell": lambda s: s.get("episodes_per_cell"),
+            "dynamics": lambda s: s.get("dynamics"),
+            "controllers": lambda s: [c.get("label") for c in s.get("controllers", [])]}
+    for name, get in same.items():
+        if get(paper) != get(gentle):
+            raise ValueError(f"the two runs differ in {name}: {get(paper)!r} in {paper_dir}, "
+                             f"{get(gentle)!r} in {gentle_dir}")
+    for d, config in paper.get("env_config", {}).items():
+        other = gentle.get("env_config", {}).get(d, {})
+        for key in sorted(set(config) | set(other)):
+            if key != "catch_speed_max" and config.get(key) != other.get(key):
+                raise ValueError(f"the two runs differ in the {d} env's {key}: {config.get(key)!r} in "
+                                 f"{paper_dir}, {other.get(key)!r} in {gentle_dir}")
+        if config.get("catch_speed_max") is not None or other.get("catch_speed_max") is None:
+            raise ValueError("PAPER_DIR must be a run without a contact-speed cap, GENTLE_DIR one with it; "
+                             f"catch_speed_max is {config.get('catch_speed_max')!r} in {paper_dir} and "
+                             f"{other.get('catch_speed_max')!r} in {gentle_dir}")
 
 
 def _clean_cells(rows: Rows) -> set[int]:
@@ -157,8 +207,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("gentle_dir", type=Path, help="output of --preset compare-gentle")
     p.add_argument("--figure", type=Path, default=None, help="CDF figure path (default GENTLE_DIR/...)")
     args = p.parse_args(argv)
-    summaries = {label: rule_summary(*read_run(d)) for label, d in zip(RULE_LABELS, (args.paper_dir,
-                                                                                      args.gentle_dir))}
+    try:
+        check_pair(args.paper_dir, args.gentle_dir)
+        summaries = {label: rule_summary(*read_run(d)) for label, d in zip(RULE_LABELS, (args.paper_dir,
+                                                                                          args.gentle_dir))}
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
+        return 2
     table = format_rules(summaries)
     (args.gentle_dir / "rules.txt").write_text(table + "\n")
     figure = contact_speed_cdf(summaries, args.figure or args.gentle_dir / "contact_speed_cdf.png")

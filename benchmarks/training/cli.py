@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ballcatch_env import DYNAMICS
 
-from ..interrupts import closed_stdout, interrupt_status, interrupts_raise
+from ..interrupts import closed_stdout, interrupt_status, interrupts_raise, std_streams_open
 from .experts import Expert
 from .train import Algo, train
 
@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console entry point ``ballcatch-train``; returns the exit status."""
+    std_streams_open()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")

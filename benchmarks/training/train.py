@@ -123,7 +123,8 @@ def _make_model(hp: dict[str, Any], dynamics: str, seed: int, init: str | Path |
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     vec_cls = SubprocVecEnv if hp.get("vec_env", "dummy") == "subproc" else DummyVecEnv
-    venv = make_vec_env(ENV_ID, n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
+    # "module:id": a subprocess env (vec_env: subproc) imports ballcatch_env, which registers the id
+    venv = make_vec_env(f"ballcatch_env:{ENV_ID}", n_envs=hp["n_envs"], seed=seed, vec_env_cls=vec_cls,
                         env_kwargs={"dynamics": dynamics, **env_kwargs(hp, dynamics)})
     if lam is not None:
         from .lagrangian import LagrangianReward

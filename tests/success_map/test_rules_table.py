@@ -4,7 +4,10 @@ the contact-speed CDF (hand-built rows and run directories)."""
 from __future__ import annotations
 
 import csv
+import json
 import math
+
+import pytest
 
 from benchmarks.success_map.chunks import CSV_COLUMNS
 from benchmarks.success_map.cli import PRESETS
@@ -54,8 +57,17 @@ def test_format_rules_puts_both_rules_side_by_side(tmp_path, assert_png):
     assert_png(contact_speed_cdf(summaries, tmp_path / "cdf.png"), min_colours=10)
 
 
-def _write(out, episodes, ceiling):
+def _summary(cap=None, **changes):
+    """A run's summary.json, as far as check_pair reads it."""
+    s = {"grid": {"spec": "p_z0=-1:0:2,p_x0=0:1:2,v_bz=3:3:1"}, "seed": 0, "episodes_per_cell": 1,
+         "dynamics": ["linear", "nonlinear"], "controllers": [{"label": "intercept"}, {"label": "mpc"}],
+         "env_config": {d: {"dt": 0.05, "catch_speed_max": cap} for d in ("linear", "nonlinear")}}
+    return {**s, **changes}
+
+
+def _write(out, episodes, ceiling, summary=None):
     out.mkdir()
+    (out / "summary.json").write_text(json.dumps(summary or _summary(2.0 if out.name == "gentle" else None)))
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS, restval="0")
         w.writeheader()
@@ -75,3 +87,27 @@ def test_cli_reads_two_runs(tmp_path, capsys):
     assert (tmp_path / "gentle" / "rules.txt").is_file()
     assert (tmp_path / "gentle" / "contact_speed_cdf.png").is_file()
     assert "catch_speed_max=2.0" in PRESETS["compare-gentle"]["env_kwargs"]
+
+
+@pytest.mark.parametrize("paper, gentle, says", [
+    (_summary(), _summary(2.0, seed=1), "differ in seed"),
+    (_summary(), _summary(2.0, grid={"spec": "paper"}), "differ in grid"),
+    (_summary(), _summary(2.0, controllers=[{"label": "mpc"}]), "differ in controllers"),
+    (_summary(), {**_summary(2.0), "env_config": {d: {"dt": 0.02, "catch_speed_max": 2.0}
+                                                  for d in ("linear", "nonlinear")}}, "linear env's dt"),
+    (_summary(2.0), _summary(), "without a contact-speed cap"),  # the directories swapped
+    (_summary(), _summary(), "without a contact-speed cap"),  # two runs of the paper rule
+])
+def test_two_runs_that_are_not_one_comparison_are_refused(tmp_path, capsys, paper, gentle, says):
+    _write(tmp_path / "paper", EPISODES, CEILING, paper)
+    _write(tmp_path / "gentle", EPISODES, CEILING, gentle)
+    assert main([str(tmp_path / "paper"), str(tmp_path / "gentle")]) == 2
+    err = capsys.readouterr().err
+    assert says in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "gentle" / "rules.txt").exists()
+
+
+def test_a_missing_run_is_one_line(tmp_path, capsys):
+    _write(tmp_path / "paper", EPISODES, CEILING)
+    assert main([str(tmp_path / "paper"), str(tmp_path / "nowhere")]) == 2
+    assert "summary.json missing" in capsys.readouterr().err
