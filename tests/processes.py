@@ -1,4 +1,5 @@
-"""Helpers of the tests that look at processes: a process's children, whether one is alive."""
+"""Helpers of the tests that look at processes: a process's children and all below it, whether one is
+alive."""
 
 from __future__ import annotations
 
@@ -34,3 +35,20 @@ def gone_within(pids: list[int], seconds: float) -> bool:
     while any(alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.05)
     return not any(alive(p) for p in pids)
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid``: its children, their children, and so on."""
+    parents: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        parents.setdefault(ppid, []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = parents.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from processes import alive, gone_within
+from processes import alive, descendants, gone_within
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -82,23 +82,6 @@ def _command(name: str, args: tuple[str, ...], out: Path) -> list[str]:
     return [sys.executable, "-c", code, *(a.replace("{out}", str(out)) for a in args)]
 
 
-def _descendants(pid: int) -> list[int]:
-    """Every process below ``pid`` (children, their children, ...)."""
-    parents: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        parents.setdefault(ppid, []).append(int(stat.parent.name))
-    out, todo = [], [pid]
-    while todo:
-        kids = parents.get(todo.pop(), [])
-        out += kids
-        todo += kids
-    return out
-
-
 def test_every_console_script_has_a_run_here():
     assert set(RUNS) == set(SCRIPTS), "give each console script of pyproject.toml a RUNS entry"
 
@@ -118,7 +101,7 @@ def test_an_interrupted_script_exits_with_the_signals_status_and_leaves_nothing_
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate(timeout=30)
         time.sleep(0.5)  # inside the next piece of work
-        below = _descendants(proc.pid)
+        below = descendants(proc.pid)
         if sig == signal.SIGINT:
             os.killpg(proc.pid, sig)  # Ctrl-C: the terminal signals the whole foreground group
         else:
