@@ -27,6 +27,7 @@ that variant takes.
 from __future__ import annotations
 
 import argparse
+import os
 import runpy
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -175,6 +176,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("script", help="path of the CleanRL script, e.g. ppo_continuous_action.py")
     parser.add_argument("args", nargs=argparse.REMAINDER, help="the script's own arguments")
     ns = parser.parse_args(argv)
+    if not os.path.isfile(ns.script):
+        parser.error(f"no script at {ns.script!r}")
     argv_saved = sys.argv
     sys.argv = [ns.script, *ns.args]
     try:

@@ -48,12 +48,16 @@ class Run:
 
     ``long``: arguments of a run of many seconds that starts worker processes where the script
     has any; ``ready``: a glob under ``{out}`` that matches once that run is at work;
-    ``quick``: arguments of a run of a few seconds that prints to stdout at its end.
+    ``quick``: arguments of a run of a few seconds that prints to stdout at its end;
+    ``earlier``: files of an earlier run put into ``{out}`` before the long run, which replaces
+    that run whole: none of them may be left with the earlier run's content after an interrupt
+    (``ready`` must not be one of them).
     """
 
     long: tuple[str, ...]
     ready: str
     quick: tuple[str, ...]
+    earlier: tuple[str, ...] = ()
 
 
 RUNS: dict[str, Run] = {
@@ -69,8 +73,10 @@ RUNS: dict[str, Run] = {
     "ballcatch-figures": Run(("--out", "{out}", "--no-progress"), "*.png",
                              ("--only", "4", "--out", "{out}", "--no-progress")),
     "ballcatch-train": Run(("--timesteps", "10000000", "--out", "{out}", "--no-progress", *_TRAIN,
-                            "--set", "vec_env=subproc"), "evaluations.csv",
-                           ("--timesteps", "512", "--out", "{out}", "--no-progress", *_TRAIN)),
+                            "--set", "vec_env=subproc", "--overwrite"), "evaluations.csv",
+                           ("--timesteps", "512", "--out", "{out}", "--no-progress", *_TRAIN),
+                           earlier=("model.zip", "model_vecnormalize.pkl", "best_model.zip", "run.json",
+                                    "progress.csv", "config.yaml")),
 }
 
 
@@ -93,6 +99,10 @@ def test_an_interrupted_script_exits_with_the_signals_status_and_leaves_nothing_
         tmp_path, subprocess_env, name, sig, status):
     out = tmp_path / "out"
     run = RUNS[name]
+    if run.earlier:
+        out.mkdir()
+        for f in run.earlier:
+            (out / f).write_text("earlier run")
     proc = subprocess.Popen(_command(name, run.long, out), env=subprocess_env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -113,6 +123,8 @@ def test_an_interrupted_script_exits_with_the_signals_status_and_leaves_nothing_
     assert proc.returncode == status, err
     assert f"{name}: interrupted" in err and "Traceback" not in err, err
     assert gone_within(below, 10.0), [p for p in below if alive(p)]
+    mixed = [f for f in run.earlier if (out / f).is_file() and (out / f).read_bytes() == b"earlier run"]
+    assert not mixed, mixed  # a file of the earlier run beside this run's
 
 
 def _closed(how: str) -> dict:

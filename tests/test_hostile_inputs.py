@@ -67,3 +67,13 @@ def test_training_with_subprocess_envs_runs(tmp_path):
             "eval_episodes": 2, "policy_kwargs": {"net_arch": [8]}, "vec_env": "subproc"}
     out = train("linear", 512, seed=0, out=tmp_path / "run", overrides=tiny, progress_bar=False)
     assert (out / "model.zip").is_file() and (out / "run.json").is_file()
+
+
+def test_the_cleanrl_runner_names_a_missing_script(tmp_path, capsys):
+    """A missing SCRIPT gave runpy's FileNotFoundError traceback."""
+    from ballcatch_env.cleanrl import main
+
+    with pytest.raises(SystemExit) as info:
+        main([str(tmp_path / "ppo_continuous_action.py"), "--total-timesteps", "8"])
+    assert info.value.code == 2
+    assert "no script at" in capsys.readouterr().err
