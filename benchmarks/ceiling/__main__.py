@@ -21,7 +21,7 @@ import time
 from collections.abc import Sequence
 
 from ..cli_help import plain
-from ..interrupts import job_status, printed
+from ..interrupts import job_status, printed, std_streams_open
 from ..success_map.ceiling_job import STORE_NAME, compute_ceiling
 from ..success_map.executors import JOB_INPUT_ERRORS, ChunkFailures
 from ..success_map.grid import csv_list, parse_env_kwargs
@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 on bad input)."""
+    std_streams_open()
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")

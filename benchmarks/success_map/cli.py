@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..interrupts import job_status, printed
+from ..interrupts import job_status, printed, std_streams_open
 from ..markdown import command_line
 from .executors import CHUNK_THREAD, EXECUTORS, JOB_INPUT_ERRORS, PROGRESS, ChunkFailures
 from .plan import Plan, csv_list, parse_env_kwargs
@@ -255,6 +255,7 @@ def _report(result: BenchmarkResult, out: str, plan: Plan) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ballcatch-benchmark``; returns the exit status (module docstring)."""
+    std_streams_open()
     args = parse_args(argv)
     if os.getcwd() not in sys.path:  # `--policy mymodule:attr` from the working directory
         sys.path.append(os.getcwd())
