@@ -18,8 +18,12 @@ Design (the thrust-cone point-mass plan of powered-descent guidance, plus an att
   around), up to ``replan_solves``. ``choice="touch"``: the first plan whose distance is
   within ``accept * catch_radius`` is taken ("catch"); otherwise the closest plan
   ("closest"). ``choice="gentle"`` (default) plans the contact: the program's distance is
-  free within ``aim * catch_radius`` and the contact speed |v(k)| is priced there (a second-
-  order cone), and among the catching plans of the step's budget the slowest is taken.
+  free within ``aim * catch_radius`` and the contact speed is priced there, as the larger of
+  |v(k-1)| and |v(k)| (two second-order cones: the contact lies on the segment of step k,
+  and the env reports the speed where the segment enters the radius, before p(k)); the
+  catch steps are tried latest first (with f >= 0 a quadrotor closing in from below only
+  gains relative speed, so it arrives slowest when it spreads the approach over the time
+  left), and among the catching plans of the step's budget the slowest is taken.
 - Attitude layer. f = |a_0|; the planned direction gives the mid-step angles
   (theta_m, phi_m) and the rates 2 (theta_m - theta) / dt, clipped to the rate box and to
   |theta(1)| <= tilt_max. At low thrust the direction of the next planned thrust that
@@ -57,6 +61,20 @@ _PROGRAMS: dict[tuple, _PlanProgram] = {}
 _PROGRAMS_LOCK = threading.RLock()
 #: A gentle planner that keeps a catch compares it with another catch step every this many steps.
 EXPLORE_EVERY = 2
+#: Default input regularization per choice. ``"gentle"`` keeps it far below the contact-speed
+#: term (1/2 reg sum |a_j|^2 is up to 1/2 * 1e-6 * 900 * 90 = 0.04 at k = 30, against
+#: speed_weight * |v| = 0.01 per m/s), so the plan trades effort for a slower contact;
+#: ``"touch"`` keeps the earlier value.
+REG_GENTLE, REG_TOUCH = 1e-6, 1e-4
+
+
+def _speed_cone(bld: ProgramBuilder, A: np.ndarray, bound: np.ndarray, dt: float, j: int) -> slice:
+    """Rows of |v(j)| <= b + bound[0] (b, v0 in the rows' right-hand side), with the planned
+    v(j) = v0 + dt sum_{i<j} a_i over the accelerations ``A`` (k, 3)."""
+    m = np.zeros((4, A.size))
+    for axis in range(3):
+        m[1 + axis, axis:3 * j:3] = -dt
+    return bld.block("soc", 4, [(A.ravel(), m), (bound, np.r_[-1.0, 0, 0, 0][:, None])])
 
 
 class _PlanProgram:
@@ -104,16 +122,14 @@ class _PlanProgram:
             terms.append((V[:-1].ravel(), m_v))
         self._catch = bld.block("soc", 4, terms)
         self._speed = None
-        if catch_speed is not None:  # |v(k)| <= catch_speed + s, v(k) = v0 + dt sum_j a_j
-            m_s = np.zeros((4, 3 * k))
-            m_s[1, 0::3], m_s[2, 1::3], m_s[3, 2::3] = -dt, -dt, -dt
-            self._speed = bld.block("soc", 4, [(A.ravel(), m_s), (s, np.r_[-1.0, 0, 0, 0][:, None])])
-        self._contact = None
-        if w is not None:  # t >= 0 beyond the aim radius (b[catch.start]); w >= |v(k)|
+        if catch_speed is not None:  # |v(k)| <= catch_speed + s
+            self._speed = _speed_cone(bld, A, s, dt, k)
+        self._contact, self._contact_prev = None, None
+        if w is not None:  # t >= 0 beyond the aim radius (b[catch.start]); w >= |v(k)|, |v(k-1)|
             bld.block("nonneg", 1, [(t, [[-1.0]])])
-            m_w = np.zeros((4, 3 * k))
-            m_w[1, 0::3], m_w[2, 1::3], m_w[3, 2::3] = -dt, -dt, -dt
-            self._contact = bld.block("soc", 4, [(A.ravel(), m_w), (w, np.r_[-1.0, 0, 0, 0][:, None])])
+            self._contact = _speed_cone(bld, A, w, dt, k)
+            if k > 1:  # the contact lies on the segment k-1 -> k
+                self._contact_prev = _speed_cone(bld, A, w, dt, k - 1)
         q = np.zeros(bld.n_var)
         q[t], q[s] = 1.0, soft_weight
         if w is not None:
@@ -141,6 +157,8 @@ class _PlanProgram:
         if self._contact is not None:
             b[self._catch.start] = aim
             b[self._contact.start + 1:self._contact.stop] = x0[3:6]
+            if self._contact_prev is not None:
+                b[self._contact_prev.start + 1:self._contact_prev.stop] = x0[3:6]
         if self._speed is not None:
             b[self._speed.start] = self.catch_speed
             b[self._speed.start + 1:self._speed.stop] = x0[3:6]
@@ -173,13 +191,17 @@ class NonlinearCatchPlanner:
         SOCPs at most on later steps: the previous plan's step minus one, then others.
     v_margin, tilt_margin : float
         Margins on eq. 15's speed (m/s) and tilt (rad) bounds for model error.
-    soft_weight, reg : float
-        L1 weight of the eq. 15 slack; quadratic weight on the planned accelerations.
+    soft_weight : float
+        L1 weight of the eq. 15 slack.
+    reg : float, optional
+        Quadratic weight on the planned accelerations; None: ``REG_GENTLE`` under
+        ``"gentle"``, ``REG_TOUCH`` under ``"touch"``.
     choice : CatchChoice or str
         ``"gentle"`` (default): the plan aims within ``aim * catch_radius`` and, there, at the
-        lowest contact speed (weight ``speed_weight`` per m/s against 1 per m of distance
-        beyond the aim); the step's solve budget is spent (on replans that keep a catch, every
-        ``EXPLORE_EVERY``-th step) and the catching plan of lowest contact speed taken.
+        lowest contact speed max(|v(k-1)|, |v(k)|) (weight ``speed_weight`` per m/s against 1
+        per m of distance beyond the aim); catch steps are tried latest first, the step's
+        solve budget is spent (on replans that keep a catch, every ``EXPLORE_EVERY``-th step)
+        and the catching plan of lowest contact speed taken.
         ``"touch"``: the distance alone, the first catching plan.
     aim, speed_weight : float
         See ``choice`` (``"gentle"`` only).
@@ -188,11 +210,13 @@ class NonlinearCatchPlanner:
     def __init__(self, model: LinearModel, accept: float = 0.5, max_solves: int = 6,
                  replan_solves: int = 2,
                  v_margin: float = 0.05, tilt_margin: float = 1e-3, soft_weight: float = 1e3,
-                 reg: float = 1e-4, choice: CatchChoice | str = CatchChoice.GENTLE, aim: float = 0.4,
-                 speed_weight: float = 1e-3) -> None:
+                 reg: float | None = None, choice: CatchChoice | str = CatchChoice.GENTLE, aim: float = 0.4,
+                 speed_weight: float = 1e-2) -> None:
         if not isinstance(model, LinearModel) or model.config is None:
             raise TypeError("model must be a LinearModel built by linear_model(config)")
         self.choice = CatchChoice.parse(choice)
+        if reg is None:
+            reg = REG_GENTLE if self.choice is CatchChoice.GENTLE else REG_TOUCH
         for name, val in (("accept", accept), ("v_margin", v_margin), ("tilt_margin", tilt_margin),
                           ("soft_weight", soft_weight), ("reg", reg), ("aim", aim),
                           ("speed_weight", speed_weight)):
@@ -320,9 +344,10 @@ class NonlinearCatchPlanner:
 
     def _candidates(self, x: np.ndarray, steps_left: int):
         """Catch steps to try, lazily: the previous plan's step minus one first, then the
-        steps that pass the per-axis test, in order of catch time, going on after the last
-        one tried on earlier steps and wrapping around (so a start without a catch works
-        through all its candidate catch times over a few steps, two solves per step)."""
+        steps that pass the per-axis test, in order of catch time (latest first under
+        ``"gentle"``), going on after the last one tried on earlier steps and wrapping around
+        (so a start without a catch works through all its candidate catch times over a few
+        steps, two solves per step)."""
         prev = self._prev_step
         first = prev - 1 if prev is not None and 1 <= prev - 1 <= steps_left else None
         if first is not None:
@@ -331,8 +356,12 @@ class NonlinearCatchPlanner:
         rest = [int(k) + 1 for k in np.flatnonzero(ok) if int(k) + 1 != first]
         if not rest and first is None:
             rest = [steps_left]
+        gentle = self.choice is CatchChoice.GENTLE
+        if gentle:  # latest first: relative speed only grows under f >= 0 on the way in
+            rest = rest[::-1]
         if self._cursor is not None:  # the cursor counts steps from the catch to the episode end
-            start = next((i for i, k in enumerate(rest) if steps_left - k < self._cursor), 0)
+            start = next((i for i, k in enumerate(rest)
+                          if (steps_left - k > self._cursor if gentle else steps_left - k < self._cursor)), 0)
             rest = rest[start:] + rest[:start]
         for k in rest:
             self._cursor = steps_left - k
