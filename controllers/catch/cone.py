@@ -16,8 +16,16 @@ Why every catch the env can count lies in the relaxation
    v(j+1) - v(j) = dt b_j and p(j+1) - p(j) - dt v(j) = (dt^2 / 2) c_j, with b_j and c_j
    nonnegative combinations of stage accelerations whose weights add up to exactly dt
    and dt^2 / 2, i.e. b_j, c_j in C_j. The same holds for any measurable a(t) in C_j
-   (weights 1 and dt - t). The relaxation keeps b_j and c_j as two free points of C_j,
-   so it contains the plant's RK4 trajectories and the exact ODE's alike.
+   (weights 1 and dt - t). Both are averages of the same stage accelerations under two
+   weightings w_b, w_c (each adding up to 1), so c_j - b_j = sum_i g_i a_i with
+   g = w_c - w_b adding up to 0; with P the sum of its positive entries,
+   c_j - b_j = P (u - u'), u and u' two averages of plant accelerations over the box
+   B_j. Hence |c_j - b_j| <= 2 P max(f_max, -f_min) and, per axis, |(c_j - b_j)_i| <=
+   P (hi_i - lo_i) with [lo_i, hi_i] the exact per-axis range of f d over B_j.
+   P = 1/4 for the exact ODE (g(t) = (dt - 2 t) / dt^2) and at most 1/4 for RK4 with
+   any number of sub-steps (0.2467 for 5; :func:`~.pointmass.couple_share` computes it,
+   never below 1/4). The relaxation keeps b_j and c_j as two points of C_j coupled by
+   these rows only, so it contains the plant's RK4 trajectories and the exact ODE's alike.
 3. The catch. The env tests the straight segment of each RK4 sub-step. A point of it at
    time tau into step j is (1 - s) P_i + s P_i+1, and by the sums of item 2 it equals
    p(j) + tau v(j) + w with w in sigma(tau) C_j, sigma(tau) = tau^2 / 2 + s (1 - s) h^2 / 2
@@ -39,8 +47,10 @@ Why every catch the env can count lies in the relaxation
    enlarges the relaxation). With the sample constraints alone infeasible for step k they
    are infeasible for every later step too (a superset of them), and the scan stops.
 
-Dropped: the coupling of b_j and c_j, the thrust's common magnitude within a step, and
-the attitude dynamics beyond the rate-limited angle boxes. A start the relaxation
+Dropped: the rest of the coupling of b_j and c_j (they are two averages of one
+acceleration path), the coupling of the catch step's point w and speed e, the thrust's
+common magnitude within a step, and the attitude dynamics beyond the rate-limited angle
+boxes. A start the relaxation
 rules out is uncatchable; one it admits may still be out of the plant's reach.
 """
 

@@ -15,7 +15,7 @@ import numpy as np
 from .socp import ProgramBuilder, SolveResult
 from .thrust_set import N_NORMALS, angle_intervals, box_normals, set_rhs
 
-__all__ = ["StepLimits", "PointMassProgram", "CatchSolve", "add_accel_set"]
+__all__ = ["StepLimits", "PointMassProgram", "CatchSolve", "add_accel_set", "couple_share"]
 
 _AXES = np.eye(3)
 _LOW = np.vstack([np.zeros((1, 3)), -np.eye(3)])  # SOC rows [0; -x]
@@ -88,6 +88,22 @@ class CatchSolve(SolveResult):
     distance: float = np.inf
 
 
+def couple_share(substeps: int) -> float:
+    """P with c_j - b_j in P (C_j - C_j): the mass that the position weights put beyond the
+    velocity weights, over the stage accelerations of ``substeps`` RK4 sub-steps, and never
+    below 1/4, its value for the exact ODE (see :mod:`.cone`, item 2)."""
+    n = int(substeps)
+    if n < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps!r}")
+    w_b, w_c = np.zeros(3 * n), np.zeros(3 * n)
+    for i in range(n):  # stages a1, a_m (twice), a4 of sub-step i
+        for m, (vel, pos) in enumerate(((1, 1), (4, 2), (1, 0))):
+            w_b[3 * i + m] = vel / (6 * n)
+            w_c[3 * i + m] = 2 / n ** 2 * ((n - 1 - i) * vel + pos) / 6
+    g = w_c - w_b
+    return max(float(g[g > 0].sum()), 0.25)
+
+
 def add_accel_set(bld: ProgramBuilder, idx: np.ndarray, normals: np.ndarray) -> tuple[slice, slice]:
     """a = x[idx] in {|a| <= b_ball, normals a <= b_half}; returns the two rhs row slices."""
     half = bld.block("nonneg", N_NORMALS, [(idx, normals)])
@@ -96,7 +112,10 @@ def add_accel_set(bld: ProgramBuilder, idx: np.ndarray, normals: np.ndarray) -> 
 
 
 class PointMassProgram:
-    """Relaxed program of a catch within step k - 1: two free accelerations b_j, c_j per step.
+    """Relaxed program of a catch within step k - 1: two accelerations b_j, c_j per step.
+
+    b_j and c_j each lie in C_j and their difference in the coupling rows of :mod:`.cone`,
+    item 2 (a ball of radius 2 P R and a per-axis box P times the step's exact ranges).
 
     Velocities V_0..V_k are variables (V_0 fixed to the start, V_j+1 = V_j + dt b_j); the
     position enters only the catch point, p(k-1) = p0 + dt sum_{j<k-1} V_j + dt^2/2
@@ -125,6 +144,13 @@ class PointMassProgram:
             if lim.v_max is not None and (i < k or not lim.free_last):
                 bld.block("nonneg", 4, [(V[i], pick)], lim.v_max)
         self._sets = [add_accel_set(bld, a, self.normals[j]) for j in range(k) for a in (B[j], Cc[j])]
+        # c_j - b_j = P (u - u'), u, u' averages of the step's accelerations (couple_share)
+        share = couple_share(round(lim.dt / lim.h))
+        both = np.vstack([eye, -eye])
+        self._couple = [bld.block("nonneg", 6, [(Cc[j], both), (B[j], -both)]) for j in range(k - 1)]
+        for j in range(k - 1):
+            bld.block("soc", 4, [(Cc[j], _LOW), (B[j], -_LOW)], np.r_[2 * share * lim.ball_radius, 0, 0, 0])
+        self._share = share
         self._w_set = add_accel_set(bld, w, self.normals[k - 1])
         terms = [(t, np.r_[-1.0, 0, 0, 0][:, None]), (V[k - 1], _LOW, "tau_v"), (w, _LOW)]
         for j in range(k - 1):
@@ -159,6 +185,10 @@ class PointMassProgram:
             b[half] = rhs[n // 2]
             b[ball.start] = R
         self._w_rhs = (rhs[k - 1], R)
+        if k > 1:
+            width = np.diff(lim.axis_bounds(boxes[:k - 1]), axis=-1)[..., 0]  # (k - 1, 3)
+            b[np.concatenate([np.arange(r.start, r.stop) for r in self._couple])] = (
+                self._share * np.hstack([width, width])).ravel()
         if self.catch_speed is not None:
             half, ball = self._e_set
             b[half], b[ball.start] = self._w_rhs
