@@ -40,7 +40,11 @@ Why every catch the env can count lies in the relaxation
    over [0, dt] ends when the step is ruled out or d* <= r + ``slack`` (1 mm by
    default: then the cell is reported catchable, so the bound errs only towards
    "catchable").
-5. Constraints. The env ends an episode at the failure bound (|p_i|, |v_i|, angles) at
+5. A start within the radius. The first sub-step's segment starts in the ball, so the
+   env's first contact is at t = 0 at the start's speed: catchable exactly when that speed
+   is within ``catch_speed_max`` (a contact faster than the cap ends the episode, and the
+   relaxation, which does not order contacts, would admit a slower one later).
+6. Constraints. The env ends an episode at the failure bound (|p_i|, |v_i|, angles) at
    samples before the catch and counts eq. 15 at every sample, the catching step's end
    included: the relaxation imposes those at the samples, with the env's violation
    tolerance, except the position failure bound (left out: dropping a constraint only
@@ -140,10 +144,12 @@ class ConeRelaxation:
         c = self.config
         if not slack >= 0:
             raise ValueError(f"slack must be >= 0, got {slack!r}")
-        if np.linalg.norm(x0[:3]) <= c.catch_radius and (
-                c.catch_speed_max is None or np.linalg.norm(x0[3:6]) <= c.catch_speed_max):
-            # Inside at the start: the first sub-step's segment starts in the ball.
-            return Catchability(True, "upper", 0.0, None)
+        if np.linalg.norm(x0[:3]) <= c.catch_radius:
+            # Inside at the start: the first sub-step's segment starts in the ball, so the
+            # env's first contact is at t = 0 at the start's speed, whatever the inputs.
+            if c.catch_speed_max is None or np.linalg.norm(x0[3:6]) <= c.catch_speed_max:
+                return Catchability(True, "upper", 0.0, None)
+            return Catchability(False, "upper", None, None)
         candidates = self.limits.axis_prune(x0, c.max_episode_steps, c.catch_radius)
         for k in np.flatnonzero(candidates) + 1:
             tau, inputs, infeasible = self._scan_step(int(k), x0, slack)

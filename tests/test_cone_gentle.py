@@ -1,5 +1,6 @@
-"""The coupling of a step's velocity and position increments in the nonlinear upper bound
-(controllers.catch.pointmass.couple_share, controllers.catch.cone item 2), under the gentle cap."""
+"""The nonlinear upper bound under the gentle cap: the coupling of a step's velocity and
+position increments (controllers.catch.pointmass.couple_share, controllers.catch.cone item 2)
+and starts within the radius (item 5)."""
 
 from __future__ import annotations
 
@@ -48,11 +49,11 @@ def test_coupled_bound_rules_out_a_start_that_needs_free_position_increments():
     zero); the coupled one does not, and it keeps a start the plant does catch."""
     relax = ConeRelaxation(GENTLE, "eq15")
     assert not relax.catchable(start_state(-4.0, 0.0, -2.0)).catchable
-    assert relax.catchable(start_state(0.0, 0.0, 3.0)).catchable
+    assert relax.catchable(start_state(-2.0, 0.0, 2.0)).catchable  # InterceptMPC catches it
 
 
 #: Starts (p_z0, p_x0, v_bz) of the paper grid and off it, caught and missed under the cap.
-STARTS = [(0.0, 0.0, 2.0), (2.0, 0.0, 4.0), (-2.0, 0.0, 2.0), (4.0, 0.0, 6.0), (0.0, -2.0, 4.0),
+STARTS = [(0.0, 0.0, 2.0), (2.0, 2.0, 4.0), (-2.0, 0.0, 2.0), (4.0, 0.0, 8.0), (0.0, -2.0, 8.0),
           (1.0, 1.0, 3.0), (-1.0, 0.5, 1.0), (3.0, -1.5, 5.0), (-0.5, 0.0, -0.5)]
 
 
@@ -73,3 +74,16 @@ def test_the_coupled_bound_stays_above_every_gentle_catch():
             caught += 1
             assert relax.catchable(start_state(*cell)).catchable, cell
     assert caught >= 3
+
+
+def test_a_start_in_the_ball_faster_than_the_cap_is_not_catchable():
+    """At the ball moving 4 m/s apart: the env's first contact is at t = 0 at 4 m/s, a
+    collision whatever the inputs, so the bound says uncatchable (2 m/s: catchable)."""
+    relax = ConeRelaxation(GENTLE, "eq15")
+    assert not relax.catchable(start_state(0.0, 0.0, 4.0)).catchable
+    assert relax.catchable(start_state(0.0, 0.0, 2.0)).catchable
+    env = BallCatchEnv(dynamics="nonlinear", p_y0_range=(0.0, 0.0), catch_speed_max=CAP)
+    for action in ([1.0, 0.0, 0.0], [-1.0, 1.0, -1.0]):
+        env.reset(seed=0, options={"p_z0": 0.0, "p_x0": 0.0, "v_bz": 4.0})
+        _, _, term, _, info = env.step(np.array(action, dtype=np.float32))
+        assert term and info["collision"] and not info["is_success"]
