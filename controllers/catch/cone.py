@@ -24,8 +24,11 @@ Why every catch the env can count lies in the relaxation
    P (hi_i - lo_i) with [lo_i, hi_i] the exact per-axis range of f d over B_j.
    P = 1/4 for the exact ODE (g(t) = (dt - 2 t) / dt^2) and at most 1/4 for RK4 with
    any number of sub-steps (0.2467 for 5; :func:`~.pointmass.couple_share` computes it,
-   never below 1/4). The relaxation keeps b_j and c_j as two points of C_j coupled by
-   these rows only, so it contains the plant's RK4 trajectories and the exact ODE's alike.
+   never below 1/4). With ``catch_speed_max`` set the relaxation also keeps
+   c_j - b_j = P (u_j - u'_j) with u_j, u'_j two more points of C_j (under the paper's
+   rule that changes no count on the paper grid, only the time). The relaxation keeps
+   b_j and c_j as two points of C_j coupled by these rows only, so it contains the
+   plant's RK4 trajectories and the exact ODE's alike.
 3. The catch. The env tests the straight segment of each RK4 sub-step. A point of it at
    time tau into step j is (1 - s) P_i + s P_i+1, and by the sums of item 2 it equals
    p(j) + tau v(j) + w with w in sigma(tau) C_j, sigma(tau) = tau^2 / 2 + s (1 - s) h^2 / 2

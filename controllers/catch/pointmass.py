@@ -115,7 +115,10 @@ class PointMassProgram:
     """Relaxed program of a catch within step k - 1: two accelerations b_j, c_j per step.
 
     b_j and c_j each lie in C_j and their difference in the coupling rows of :mod:`.cone`,
-    item 2 (a ball of radius 2 P R and a per-axis box P times the step's exact ranges).
+    item 2 (a ball of radius 2 P R and a per-axis box P times the step's exact ranges), and,
+    with ``catch_speed`` set, c_j - b_j = P (u_j - u'_j) with u_j, u'_j in C_j as well (two
+    more sets per step: it tightens the bound under the cap and not under the paper's rule,
+    where it would only cost time).
 
     Velocities V_0..V_k are variables (V_0 fixed to the start, V_j+1 = V_j + dt b_j); the
     position enters only the catch point, p(k-1) = p0 + dt sum_{j<k-1} V_j + dt^2/2
@@ -151,6 +154,13 @@ class PointMassProgram:
         for j in range(k - 1):
             bld.block("soc", 4, [(Cc[j], _LOW), (B[j], -_LOW)], np.r_[2 * share * lim.ball_radius, 0, 0, 0])
         self._share = share
+        self._diff_sets = []
+        if catch_speed is not None:  # and as P (u - u') exactly (it changes counts under the cap only)
+            for j in range(k - 1):
+                U, U2 = bld.var(3), bld.var(3)
+                bld.block("zero", 3, [(Cc[j], eye), (B[j], -eye), (U, -share * eye), (U2, share * eye)])
+                self._diff_sets += [(j, add_accel_set(bld, U, self.normals[j])),
+                                    (j, add_accel_set(bld, U2, self.normals[j]))]
         self._w_set = add_accel_set(bld, w, self.normals[k - 1])
         terms = [(t, np.r_[-1.0, 0, 0, 0][:, None]), (V[k - 1], _LOW, "tau_v"), (w, _LOW)]
         for j in range(k - 1):
@@ -185,6 +195,9 @@ class PointMassProgram:
             b[half] = rhs[n // 2]
             b[ball.start] = R
         self._w_rhs = (rhs[k - 1], R)
+        for j, (half, ball) in self._diff_sets:
+            b[half] = rhs[j]
+            b[ball.start] = R
         if k > 1:
             width = np.diff(lim.axis_bounds(boxes[:k - 1]), axis=-1)[..., 0]  # (k - 1, 3)
             b[np.concatenate([np.arange(r.start, r.stop) for r in self._couple])] = (
