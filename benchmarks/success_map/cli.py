@@ -37,9 +37,13 @@ PROG = "ballcatch-benchmark"
 #: The main job's output directory (a run with --policy writes elsewhere by default).
 MAIN_OUT = "results/success_map"
 
+#: The learned agents beyond the penalty curriculum that ``--preset compare`` runs, alone and in
+#: ``controllers.SafetyFilter``: each is left out with a warning where an agent of one plant is not
+#: shipped. The filter solves a QP per state (milliseconds per step, the preset's largest cost).
+LEARNED_COMPARE = "distilled,distilled+filter,lagrangian,lagrangian+filter"
 #: ``--preset`` name -> the flags it stands for (explicit flags override each one).
 PRESETS: dict[str, dict[str, Any]] = {
-    "compare": {"grid": "paper", "controllers": "intercept,mpc,lqr,ppo-eq15,ppo-free",
+    "compare": {"grid": "paper", "controllers": "intercept,mpc,lqr,ppo-eq15,ppo-free," + LEARNED_COMPARE,
                 "dynamics": "linear,nonlinear", "env_kwargs": "p_y0_range=(0,0)", "ceiling": True},
     "compare-gentle": {"grid": "paper", "controllers": "intercept,mpc,lqr,ppo-eq15,ppo-free",
                        "dynamics": "linear,nonlinear", "env_kwargs": "p_y0_range=(0,0),catch_speed_max=2.0",
@@ -47,13 +51,17 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 _PRESET_HELP = (
     "a bundle of flags; explicit flags override each of them. 'compare': every controller "
-    "(intercept, mpc, lqr, ppo-eq15, ppo-free) on both plants with the ceiling, on the paper grid with "
+    "(intercept, mpc, lqr, ppo-eq15, ppo-free, distilled, lagrangian, the last two also inside the "
+    "safety filter: distilled+filter, lagrangian+filter) on both plants with the ceiling, on the paper "
+    "grid with "
     "p_y0 = 0 (--grid paper --dynamics linear,nonlinear --env-kwargs 'p_y0_range=(0,0)' --ceiling), "
     "physical preset, constraint_mode='count': every controller runs in the same env, so both PPO agents "
     "run on their own terms and 'in eq.15' (catches in episodes that never broke eq. 15) is exactly "
     "what constraint_mode='terminate' would count as catches, while 'success' shows what breaking "
-    "eq. 15 buys. ppo-eq15 is left out with a warning where its agents are not shipped "
-    "(an error under an explicit --controllers ppo-eq15). 'compare-gentle': the same under the gentle "
+    "eq. 15 buys. A learned agent (ppo-eq15, distilled, lagrangian) is left out with a warning where "
+    "one of its two agents is not shipped "
+    "(an error under an explicit --controllers ppo-eq15). 'compare-gentle': intercept, mpc, lqr, ppo-eq15, "
+    "ppo-free under the gentle "
     "catch rule (catch_speed_max=2.0); 'python -m benchmarks.success_map.rules_table COMPARE_DIR "
     "GENTLE_DIR' puts both rules side by side with their ceilings and draws the contact-speed CDF")
 

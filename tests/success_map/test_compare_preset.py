@@ -18,7 +18,8 @@ def test_the_preset_is_its_flags_and_explicit_flags_override_each():
     compare = PRESETS["compare"]
     assert (args.grid, args.dynamics, args.env_kwargs, args.ceiling) == (
         "paper", "linear,nonlinear", "p_y0_range=(0,0)", True)
-    assert args.implicit_controllers == ["intercept", "mpc", "lqr", "ppo-eq15", "ppo-free"]
+    assert args.implicit_controllers == ["intercept", "mpc", "lqr", "ppo-eq15", "ppo-free", "distilled",
+                                         "distilled+filter", "lagrangian", "lagrangian+filter"]
     assert compare["controllers"] == ",".join(args.implicit_controllers)
     args = parse_args(["--preset", "compare", "--grid", "default", "--dynamics", "linear",
                        "--controllers", "mpc", "--env-kwargs", "constraint_mode=terminate"])
@@ -37,6 +38,8 @@ def test_compare_skips_absent_eq15_agents_with_a_warning(tmp_path, capsys, free_
                  "--no-progress"]) == 0
     captured = capsys.readouterr()
     assert "warning: leaving out ppo-eq15" in captured.err and "linear-eq15.zip" in captured.err
+    for name in ("distilled", "distilled+filter", "lagrangian", "lagrangian+filter"):
+        assert f"warning: leaving out {name}:" in captured.err
     rows = read_csv(out / "episodes.csv")
     assert {r["controller"] for r in rows} == {"intercept", "mpc", "lqr", "ppo-free"}
     assert {r["dynamics"] for r in rows} == {"linear", "nonlinear"}
