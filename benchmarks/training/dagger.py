@@ -6,8 +6,9 @@ with exactly that state's steps left. A label whose plan failed (the expert's fa
 input, e.g. where the learner has left the expert's tightened eq. 15 box) is counted
 (``expert_fallbacks``) and left out. The labels of all iterations are aggregated and the
 network is fitted to all of them (mean squared error of its mean action against the
-expert's normalized action) before the next iteration. Starts are drawn half from the
-training box (the env config's ranges) and half from a wider box (``WIDE_BOX``), with
+expert's normalized action) before the next iteration. Starts are drawn from the
+training box (the env config's ranges) and, a share ``wide_fraction`` of them (default half),
+from a wider box (``WIDE_BOX``), with
 ``observe_time=True``: the network sees the time left.
 
 The network is a stable-baselines3 PPO ``MlpPolicy`` with a ``VecNormalize`` whose
@@ -32,7 +33,7 @@ from ballcatch_env import ENV_ID, BallCatchConfig, BallCatchVectorEnv
 from .evaluation import evaluate_success
 from .experts import ExpertSpec, Labeller
 
-__all__ = ["DAggerConfig", "DAggerRun", "WIDE_BOX", "rollout", "run_dagger"]
+__all__ = ["DAggerConfig", "DAggerRun", "WIDE_BOX", "load_dataset", "rollout", "run_dagger"]
 
 logger = logging.getLogger(__name__)
 
@@ -50,7 +51,8 @@ class DAggerConfig:
     iterations : int
         Iterations after the expert's own (iteration 0).
     episodes : int
-        Episodes per iteration (half from the training box, half from ``WIDE_BOX``).
+        Episodes per iteration (``wide_fraction`` of them from ``WIDE_BOX``, the rest from the
+        training box).
     epochs : int
         Passes over the aggregated data per iteration.
     batch_size, learning_rate : int, float
@@ -69,6 +71,14 @@ class DAggerConfig:
         The evaluation set after each iteration.
     max_wall_s : float or None
         No new iteration starts once the run has taken this long (s); None: no limit.
+    wide_fraction : float
+        Share of each iteration's episodes started from ``WIDE_BOX`` (the rest from the env
+        config's box).
+    dataset : str or None
+        A previous run's ``dataset.npz`` (same expert, plant and margin): its labels are the
+        start of the aggregate and stand in for iteration 0 (the expert's own rollouts are not
+        run again; the ``VecNormalize`` statistics are its states'). The run's record names it,
+        and its training time belongs to the agent's.
     """
 
     iterations: int = 6
@@ -84,6 +94,8 @@ class DAggerConfig:
     eval_episodes: int = 200
     eval_seed: int = 1_000_000
     max_wall_s: float | None = None
+    wide_fraction: float = 0.5
+    dataset: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("iterations", "episodes", "epochs", "batch_size", "workers", "eval_episodes"):
@@ -98,6 +110,12 @@ class DAggerConfig:
         if self.max_wall_s is not None and (isinstance(self.max_wall_s, bool) or not isinstance(
                 self.max_wall_s, (int, float)) or not self.max_wall_s > 0):
             raise ValueError(f"max_wall_s must be a positive number or None, got {self.max_wall_s!r}")
+        if isinstance(self.wide_fraction, bool) or not isinstance(self.wide_fraction, (int, float)) \
+                or not 0.0 <= self.wide_fraction <= 1.0:
+            raise ValueError(f"wide_fraction must be a number in [0, 1], got {self.wide_fraction!r}")
+        if self.dataset is not None and not (isinstance(self.dataset, str) and Path(self.dataset).is_file()):
+            raise ValueError(f"dataset must be the path of a previous run's dataset.npz, "
+                             f"got {self.dataset!r}")
         if not (isinstance(self.net_arch, list) and self.net_arch
                 and all(isinstance(n, int) and n > 0 for n in self.net_arch)):
             raise ValueError(f"net_arch must be a list of positive ints, got {self.net_arch!r}")
@@ -229,11 +247,32 @@ def _expert_act(label: Labeller, labelled: list[np.ndarray], failed: list[np.nda
     return act
 
 
-def _collect(config: BallCatchConfig, act: Any, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    half = episodes // 2
-    parts = [rollout(config, act, episodes - half, seed)]
-    if half:
-        parts.append(rollout(config.replace(**WIDE_BOX), act, half, seed + episodes))
+def load_dataset(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observations (n, 9), steps left (n,) and labels (n, 3) of a run's ``dataset.npz``.
+
+    Raises
+    ------
+    ValueError
+        If the file lacks one of them, their lengths differ, or the observations have no clock.
+    """
+    with np.load(path) as d:
+        missing = {"observations", "steps_left", "labels"} - set(d.files)
+        if missing:
+            raise ValueError(f"{path} is not a DAgger dataset: it lacks {sorted(missing)}")
+        obs, left, labels = (np.asarray(d[k]) for k in ("observations", "steps_left", "labels"))
+    n = len(obs)
+    if not (obs.ndim == 2 and obs.shape[1] == 9 and labels.shape == (n, 3) and left.shape == (n,)):
+        raise ValueError(f"{path}: observations must be (n, 9) with the clock, labels (n, 3) and steps_left "
+                         f"(n,), got {obs.shape}, {labels.shape}, {left.shape}")
+    return obs.astype(np.float64), left.astype(np.int64), labels.astype(np.float64)
+
+
+def _collect(config: BallCatchConfig, act: Any, episodes: int, seed: int,
+             wide_fraction: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    wide = int(round(episodes * wide_fraction))
+    parts = [rollout(config, act, episodes - wide, seed)] if episodes > wide else []
+    if wide:
+        parts.append(rollout(config.replace(**WIDE_BOX), act, wide, seed + episodes))
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
@@ -260,16 +299,21 @@ def run_dagger(config: BallCatchConfig, cfg: DAggerConfig, expert: ExpertSpec, s
                 logger.info("dagger: %.0f s budget spent; stopping before iteration %d", cfg.max_wall_s, j)
                 break
             base = seed + 10**6 * (j + 1)
-            if run is None:
+            if run is None and cfg.dataset is not None:
+                states, left, labels = load_dataset(cfg.dataset)
+                run = DAggerRun(states, left, labels, _learner(config, cfg, states, seed))
+                logger.info("dagger: iteration 0 is %s (%d labels)", cfg.dataset, len(states))
+            elif run is None:
                 labelled: list[np.ndarray] = []
                 failed: list[np.ndarray] = []
-                states, left = _collect(config, _expert_act(label, labelled, failed), cfg.episodes, base)
+                states, left = _collect(config, _expert_act(label, labelled, failed), cfg.episodes, base,
+                                        cfg.wide_fraction)
                 ok = ~np.concatenate(failed)
                 run = DAggerRun(states[ok], left[ok], np.concatenate(labelled)[ok],
                                 _learner(config, cfg, states[ok], seed))
             else:
                 states, left = _collect(config, _policy_act(run.model, cfg.rollout_noise, rng),
-                                        cfg.episodes, base)
+                                        cfg.episodes, base, cfg.wide_fraction)
                 labels = label(states[:, :8], left)
                 ok = ~label.failed
                 run.add(states[ok], left[ok], labels[ok])

@@ -91,3 +91,35 @@ def test_bad_settings_are_refused(tmp_path):
         ExpertSpec("oracle", BallCatchConfig())
     with pytest.raises(SystemExit):
         main(["--algo", "dagger", "--out", str(tmp_path / "x"), "--set", "epochz=3"])
+
+
+def test_a_run_continues_from_a_previous_runs_labels(tiny_run, tmp_path):
+    """``dataset=``: the previous labels are the aggregate's start (no expert rollouts again);
+    the new iteration adds the states the learner visits."""
+    from benchmarks.training.dagger import load_dataset
+
+    prev, left, labels = load_dataset(tiny_run / "dataset.npz")
+    out = tmp_path / "more"
+    assert main(["--algo", "dagger", "--expert", "intercept", "--dynamics", "linear", "--out", str(out),
+                 "--seed", "3", "--set", "iterations=1", "--set", "episodes=4", "--set", "epochs=5",
+                 "--set", "eval_episodes=4", "--set", "workers=1", "--set", "net_arch=[32, 32]",
+                 "--set", "wide_fraction=1.0", "--set", f"dataset={tiny_run / 'dataset.npz'}"]) == 0
+    steps = json.loads((out / "run.json").read_text())["imitation"]
+    assert steps[0]["labels"] == len(prev) and steps[0]["expert_fallbacks"] == 0
+    assert steps[1]["labels"] > len(prev)
+    obs, _, new_labels = load_dataset(out / "dataset.npz")
+    np.testing.assert_array_equal(obs[:len(prev)], prev.astype(np.float32))
+    np.testing.assert_array_equal(new_labels[:len(prev)], labels.astype(np.float32))
+
+
+def test_wide_fraction_and_dataset_are_checked(tmp_path):
+    with pytest.raises(ValueError, match="wide_fraction"):
+        DAggerConfig(wide_fraction=1.5)
+    with pytest.raises(ValueError, match="dataset"):
+        DAggerConfig(dataset=str(tmp_path / "none.npz"))
+    from benchmarks.training.dagger import load_dataset
+
+    np.savez(tmp_path / "bad.npz", observations=np.zeros((3, 8)), labels=np.zeros((3, 3)),
+             steps_left=np.ones(3))
+    with pytest.raises(ValueError, match="clock"):
+        load_dataset(tmp_path / "bad.npz")
