@@ -57,3 +57,15 @@ def test_an_explicit_ppo_eq15_without_its_agents_is_an_error(tmp_path, capsys, f
     err = capsys.readouterr().err
     assert "linear-eq15.zip" in err and "error" in err
     assert not (tmp_path / "x" / "cells").exists()
+
+
+def test_compare_runs_the_shipped_learned_agents_alone_and_filtered(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "cmp_learned"
+    assert main(["--preset", "compare", "--grid", QUICK, "--dynamics", "linear", "--out", str(out),
+                 "--workers", "1", "--no-progress", "--no-plots"]) == 0
+    ran = {r["controller"] for r in read_csv(out / "episodes.csv")}
+    assert {"distilled", "distilled+filter", "lagrangian", "lagrangian+filter"} <= ran
+    summary = json.loads((out / "summary.json").read_text())
+    filtered = [r for r in summary["results"] if r["controller"].endswith("+filter")]
+    assert filtered and all(r["clean_successes"] == r["successes"] for r in filtered)
