@@ -1,10 +1,12 @@
 """Catches within eq. 15 against compute per step, one point per controller, one panel per plant.
 
 Drawn from a success-map run's own ``summary.json`` (``ballcatch-benchmark``, e.g.
-``--preset compare``), nothing re-run::
+``--preset compare``), nothing re-run; several runs of the same grid give one figure (their
+compute per step then comes from different runs, each at its own machine load)::
 
     python -m benchmarks.figures.catch_compute results/compare   # results/compare/catch_vs_compute.png
     python -m benchmarks.figures.catch_compute results/compare --out figures/catch_vs_compute.png
+    python -m benchmarks.figures.catch_compute results/int_lin results/distilled_lin --out f.png
 
 x: the controller's mean compute per env step in that run (``compute_ms_mean``, log scale; it
 depends on the machine and its load, the run's ``summary.json`` names both); y: cells caught
@@ -24,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CatchPoint", "catch_points", "main", "plot_catch_vs_compute"]
+__all__ = ["CatchPoint", "catch_points", "main", "merge_summaries", "plot_catch_vs_compute"]
 
 logger = logging.getLogger(__name__)
 
@@ -115,17 +117,32 @@ def plot_catch_vs_compute(summary: dict[str, Any], path: str | Path) -> Path:
     return path
 
 
+def merge_summaries(summaries: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One summary holding every run's results, in order; the runs must share their grid.
+
+    Raises
+    ------
+    ValueError
+        If no summary is given or two runs' grids differ.
+    """
+    if not summaries:
+        raise ValueError("no summary to merge")
+    grids = {json.dumps(s.get("grid"), sort_keys=True) for s in summaries}
+    if len(grids) > 1:
+        raise ValueError(f"the runs cover different grids: {sorted(grids)}")
+    return {**summaries[0], "results": [r for s in summaries for r in s.get("results", [])]}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.figures.catch_compute",
                                 description="Catches within eq. 15 against compute per step, from a "
                                             "success-map run's summary.json.")
-    p.add_argument("run_dir", type=Path, help="a ballcatch-benchmark output directory")
-    p.add_argument("--out", type=Path, default=None, help=f"PNG path (default RUN_DIR/{FILE_NAME})")
+    p.add_argument("run_dir", type=Path, nargs="+", help="ballcatch-benchmark output directories (same grid)")
+    p.add_argument("--out", type=Path, default=None, help=f"PNG path (default the first RUN_DIR/{FILE_NAME})")
     args = p.parse_args(argv)
-    summary_path = args.run_dir / "summary.json"
     try:
-        summary = json.loads(summary_path.read_text())
-        out = plot_catch_vs_compute(summary, args.out or args.run_dir / FILE_NAME)
+        summary = merge_summaries([json.loads((d / "summary.json").read_text()) for d in args.run_dir])
+        out = plot_catch_vs_compute(summary, args.out or args.run_dir[0] / FILE_NAME)
     except (OSError, ValueError) as exc:
         print(f"catch_compute: error: {exc}", file=sys.stderr)
         return 2

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from benchmarks.figures.catch_compute import catch_points, main, plot_catch_vs_compute
+from benchmarks.figures.catch_compute import catch_points, main, merge_summaries, plot_catch_vs_compute
 
 
 def _record(controller, dynamics, clean, ms, ceiling=None):
@@ -47,3 +47,16 @@ def test_the_cli_draws_into_the_run_directory(tmp_path, capsys):
     assert plot_catch_vs_compute(SUMMARY, tmp_path / "x" / "f.png").is_file()
     assert main([str(tmp_path / "missing")]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_runs_of_one_grid_merge_and_of_two_grids_are_refused(tmp_path):
+    one = {"grid": SUMMARY["grid"], "results": SUMMARY["results"][:2]}
+    two = {"grid": SUMMARY["grid"], "results": SUMMARY["results"][2:]}
+    assert merge_summaries([one, two])["results"] == SUMMARY["results"]
+    with pytest.raises(ValueError, match="different grids"):
+        merge_summaries([one, {"grid": {"spec": "p_z0=0:1:2"}, "results": []}])
+    for name, s in (("a", one), ("b", two)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "summary.json").write_text(json.dumps(s))
+    assert main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "both.png")]) == 0
+    assert (tmp_path / "both.png").is_file()
