@@ -18,7 +18,8 @@ def test_the_preset_is_its_flags_and_explicit_flags_override_each():
     compare = PRESETS["compare"]
     assert (args.grid, args.dynamics, args.env_kwargs, args.ceiling) == (
         "paper", "linear,nonlinear", "p_y0_range=(0,0)", True)
-    assert args.implicit_controllers == ["intercept", "mpc", "lqr", "ppo-eq15", "ppo-free"]
+    assert args.implicit_controllers == ["intercept", "mpc", "lqr", "ppo-eq15", "ppo-free", "distilled",
+                                         "distilled+filter", "lagrangian", "lagrangian+filter"]
     assert compare["controllers"] == ",".join(args.implicit_controllers)
     args = parse_args(["--preset", "compare", "--grid", "default", "--dynamics", "linear",
                        "--controllers", "mpc", "--env-kwargs", "constraint_mode=terminate"])
@@ -37,6 +38,8 @@ def test_compare_skips_absent_eq15_agents_with_a_warning(tmp_path, capsys, free_
                  "--no-progress"]) == 0
     captured = capsys.readouterr()
     assert "warning: leaving out ppo-eq15" in captured.err and "linear-eq15.zip" in captured.err
+    for name in ("distilled", "distilled+filter", "lagrangian", "lagrangian+filter"):
+        assert f"warning: leaving out {name}:" in captured.err
     rows = read_csv(out / "episodes.csv")
     assert {r["controller"] for r in rows} == {"intercept", "mpc", "lqr", "ppo-free"}
     assert {r["dynamics"] for r in rows} == {"linear", "nonlinear"}
@@ -54,3 +57,15 @@ def test_an_explicit_ppo_eq15_without_its_agents_is_an_error(tmp_path, capsys, f
     err = capsys.readouterr().err
     assert "linear-eq15.zip" in err and "error" in err
     assert not (tmp_path / "x" / "cells").exists()
+
+
+def test_compare_runs_the_shipped_learned_agents_alone_and_filtered(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "cmp_learned"
+    assert main(["--preset", "compare", "--grid", QUICK, "--dynamics", "linear", "--out", str(out),
+                 "--workers", "1", "--no-progress", "--no-plots"]) == 0
+    ran = {r["controller"] for r in read_csv(out / "episodes.csv")}
+    assert {"distilled", "distilled+filter", "lagrangian", "lagrangian+filter"} <= ran
+    summary = json.loads((out / "summary.json").read_text())
+    filtered = [r for r in summary["results"] if r["controller"].endswith("+filter")]
+    assert filtered and all(r["clean_successes"] == r["successes"] for r in filtered)
