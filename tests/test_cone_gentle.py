@@ -1,6 +1,6 @@
 """The nonlinear upper bound under the gentle cap: the coupling of a step's velocity and
-position increments (controllers.catch.nonlinear.pointmass.couple_share, controllers.catch.nonlinear.cone item 2)
-and starts within the radius (item 5)."""
+position increments (controllers.catch.nonlinear.pointmass.couple_share,
+controllers.catch.nonlinear.cone item 2) and starts within the radius (item 5)."""
 
 from __future__ import annotations
 
