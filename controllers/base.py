@@ -11,7 +11,8 @@ import numpy as np
 
 from ballcatch_env import BallCatchConfig, LinearModel, observation_limit
 
-__all__ = ["ConcurrentUseError", "Controller", "as_observations", "as_states", "model_observation_limit"]
+__all__ = ["ConcurrentUseError", "Controller", "as_observations", "as_states", "model_observation_limit",
+           "row_handles"]
 
 
 def model_observation_limit(model: LinearModel) -> float:
@@ -53,6 +54,17 @@ def as_states(observation: Any, limit: float | None = None, clock: bool = False)
     """
     x, batched = as_observations(observation, (8, 9) if clock else (8,), limit)
     return x[:, :8], batched
+
+
+def row_handles(state: Any, n: int) -> np.ndarray:
+    """``state`` as (n,) distinct integer row handles, or ValueError saying what is wrong."""
+    handles = np.asarray(state).reshape(-1)
+    if handles.shape != (n,) or handles.dtype.kind not in "iu":
+        raise ValueError(f"state must be the row handles a previous predict returned, {n} "
+                         f"integers, got {np.shape(state)} of {handles.dtype}")
+    if len(np.unique(handles)) != n:
+        raise ValueError("state names one row twice: each observation needs its own row handle")
+    return handles
 
 
 class ConcurrentUseError(RuntimeError):

@@ -89,10 +89,12 @@ class EstimatorSettings:
     ball_drag : float
         Nominal quadratic drag coefficient of the ball (1/m); 0 for a ball in vacuum.
     accel_std : float
-        Process noise: std of an unmodelled acceleration (m/s^2), white, on each axis
-        (thrust error, drag error, the hover linearization).
+        Process noise: std of an unmodelled acceleration (m/s^2) on each axis (thrust
+        error, drag error, the hover linearization), constant over a step and independent
+        between steps: a step of dt adds (accel_std dt)^2 to the velocity's variance.
     rate_std : float
-        Process noise: std of an unmodelled body rate (rad/s) on each angle.
+        Process noise: std of an unmodelled body rate (rad/s) on each angle, likewise:
+        (rate_std dt)^2 per step on the angle's variance.
     """
 
     noise_std: np.ndarray
@@ -232,7 +234,9 @@ class BallStateEstimator:
     def _predict(self, x: np.ndarray, P: np.ndarray, vb: np.ndarray, u: np.ndarray, frac: float = 1.0,
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x_new, vb_new, F = self._advance(x, vb, u, frac)
-        return x_new, F @ P @ F.T + frac * self._Q, vb_new
+        Q = self._Q if frac == 1.0 else _process_noise(frac * self._dt, self.settings.accel_std,
+                                                        self.settings.rate_std)
+        return x_new, F @ P @ F.T + Q, vb_new
 
     def _timing(self, k: int) -> tuple[int, float]:
         """(j, alpha): observation k is of x_j advanced by alpha of a step."""
@@ -285,12 +289,10 @@ class BallStateEstimator:
         else:
             h, H = x, np.eye(8)
         S = H @ P @ H.T + self._R
-        try:
-            K = np.linalg.solve(S, H @ P).T
-        except np.linalg.LinAlgError:
-            # S singular: channels measured exactly of a state already known exactly (no
-            # noise, latency before any prediction); the pseudo-inverse leaves those alone.
-            K = (np.linalg.pinv(S) @ H @ P).T
+        # S may be singular: channels measured exactly (no noise) of a state known exactly in
+        # some direction (the process noise moves each axis along one direction only); the
+        # pseudo-inverse leaves those directions alone instead of dividing by round-off.
+        K = (np.linalg.pinv(S, rcond=1e-12, hermitian=True) @ H @ P).T
         IKH = np.eye(8) - K @ H
         x = x + K @ (z - h)
         P = IKH @ P @ IKH.T + K @ self._R @ K.T
@@ -330,14 +332,18 @@ class BallStateEstimator:
 
 
 def _process_noise(dt: float, accel_std: float, rate_std: float) -> np.ndarray:
-    """Q of one step: white acceleration on each axis, white rate on each angle."""
+    """Q of a step of length dt: an unmodelled acceleration (std ``accel_std``, m/s^2) on
+    each axis and an unmodelled body rate (std ``rate_std``, rad/s) on each angle, each
+    constant over the step and independent between steps (the discrete white-noise
+    acceleration model): the position moves by a dt^2 / 2, the velocity by a dt, the angle
+    by w dt."""
     Q = np.zeros((8, 8))
     qa = accel_std ** 2
     for i in range(3):
-        Q[i, i] = qa * dt ** 3 / 3
-        Q[i, i + 3] = Q[i + 3, i] = qa * dt ** 2 / 2
-        Q[i + 3, i + 3] = qa * dt
-    Q[6, 6] = Q[7, 7] = rate_std ** 2 * dt
+        Q[i, i] = qa * dt ** 4 / 4
+        Q[i, i + 3] = Q[i + 3, i] = qa * dt ** 3 / 2
+        Q[i + 3, i + 3] = qa * dt ** 2
+    Q[6, 6] = Q[7, 7] = (rate_std * dt) ** 2
     return Q
 
 

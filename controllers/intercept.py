@@ -27,7 +27,7 @@ import numpy as np
 
 from ballcatch_env import LinearModel
 
-from .base import Controller, as_states, model_observation_limit
+from .base import Controller, as_states, model_observation_limit, row_handles
 from .catch.leveling import leveling_input
 from .catch.linear import SEGMENT_POINTS
 from .catch.planner import LinearCatchPlanner
@@ -70,6 +70,8 @@ class _Row:
 class InterceptMPC(Controller):
     """Catch-planning MPC with the stable-baselines3 ``predict`` interface.
 
+    ``row_uncertainty = True``: :meth:`set_state_uncertainty` takes one std per row.
+
     Parameters
     ----------
     model : LinearModel
@@ -107,6 +109,8 @@ class InterceptMPC(Controller):
         Steps whose solver failed, since construction.
     """
 
+    row_uncertainty = True
+
     def __init__(self, model: LinearModel, rules: str = "eq15", segment_points: int = SEGMENT_POINTS,
                  cost: CatchCost | None = None, selection: str = "cheapest", jump_tol: float = 0.25,
                  choice: CatchChoice | str = CatchChoice.GENTLE, margins: Tightening | None = None,
@@ -126,6 +130,7 @@ class InterceptMPC(Controller):
         self.margins = margins if margins is not None else Tightening()
         self.uncertainty_k = float(uncertainty_k)
         self.tightening = self.margins
+        self._row_tightening: list[Tightening] | None = None  # per row, for the next predict only
         self.model = model
         self.max_steps = model.config.max_episode_steps
         self.jump_tol = float(jump_tol)
@@ -152,16 +157,32 @@ class InterceptMPC(Controller):
 
     # -------------------------------------------------------------- uncertainty
     def set_state_uncertainty(self, std: Any) -> None:
-        """Tighten the plans for a state estimate with standard deviation ``std`` (8,).
+        """Tighten the plans for a state estimate with standard deviation ``std``.
 
         Eq. 15's bounds (|vx|, |vy| <= v_max, |theta|, |phi| <= tilt_max) and the catch
         radius shrink by ``uncertainty_k`` times ``std``
         (:meth:`~controllers.catch.types.Tightening.from_std`), on top of the fixed
-        ``margins``. None or zeros restore the plans without it, to the bit. Applies from the
-        next ``predict`` to every row.
+        ``margins``. ``std`` (8,): every row, from the next ``predict`` on; (n, 8): row i of
+        the next ``predict``'s n observations by ``std[i]`` (each row by its own estimate's
+        error, whatever else is in the batch; :class:`~controllers.estimated.Estimated`
+        passes it so): each of those rows keeps its own until the next call, rows begun
+        later take the largest of them.
+        None or zeros restore the plans without it, to the bit.
+
+        Raises
+        ------
+        ValueError
+            If ``std`` is not (8,) or (n, 8) finite numbers >= 0.
         """
-        extra = Tightening() if std is None else Tightening.from_std(std, self.uncertainty_k)
-        self.tightening = self.margins + extra
+        self._row_tightening = None
+        if std is None:
+            self.tightening = self.margins
+        else:
+            s = np.asarray(std, dtype=np.float64)
+            if s.ndim == 2 and s.shape[1:] == (8,) and len(s):
+                self._row_tightening = [self.margins + Tightening.from_std(r, self.uncertainty_k) for r in s]
+                s = s.max(axis=0)
+            self.tightening = self.margins + Tightening.from_std(s, self.uncertainty_k)
         for planner in [r.planner for r in self._rows] + self._spare:
             planner.set_tightening(self.tightening)
 
@@ -244,7 +265,15 @@ class InterceptMPC(Controller):
     def _control(self, states: np.ndarray, starts: np.ndarray,
                  handles: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         with self._exclusive():
+            per_row = self._row_tightening
+            if per_row is not None and len(per_row) != len(states):
+                raise ValueError(f"set_state_uncertainty was given {len(per_row)} rows' std for a batch "
+                                 f"of {len(states)} observations")
+            self._row_tightening = None
             rows = self._assign(states, starts, handles)
+            if per_row is not None:
+                for row, tightening in zip(rows, per_row):
+                    row.planner.set_tightening(tightening)
             out = np.empty((len(states), 3))
             infos = []
             for i, (row, x) in enumerate(zip(rows, states)):
@@ -298,14 +327,7 @@ class InterceptMPC(Controller):
         Returns ``(actions, handles)``: the handles (n,) int64 to pass back as ``state``.
         """
         states, batched = as_states(observation, model_observation_limit(self.model), clock=True)
-        handles = None
-        if state is not None:
-            handles = np.asarray(state).reshape(-1)
-            if handles.shape != (len(states),) or handles.dtype.kind not in "iu":
-                raise ValueError(f"state must be the row handles a previous predict returned, {len(states)} "
-                                 f"integers, got {np.shape(state)} of {handles.dtype}")
-            if len(np.unique(handles)) != len(handles):
-                raise ValueError("state names one row twice: each observation needs its own row handle")
+        handles = None if state is None else row_handles(state, len(states))
         starts = np.zeros(len(states), dtype=bool)
         if episode_start is not None:
             try:

@@ -107,7 +107,8 @@ class MPCController(Controller):
         grid under the paper preset: 297 of 567 cells caught, all within eq. 15, against
         189, 63 within eq. 15, with both weights at 1e4.)
     tightening : float
-        k of the constraint tightening under uncertainty: after
+        k of the constraint tightening under uncertainty (``row_uncertainty = True``: one
+        std per row is taken): after
         :meth:`set_state_uncertainty` (std), each eq. 15 bound at x(1)..x(N) is moved
         inward by k * std of its component (at most ``MAX_TIGHTENING`` of the box's
         half-width), so a plan that rides a bound keeps k stds of the estimate's error in
@@ -128,6 +129,8 @@ class MPCController(Controller):
     last_info : list of SolveInfo
         One record per state of the last ``control``/``predict`` call.
     """
+
+    row_uncertainty = True
 
     def __init__(
         self,
@@ -160,7 +163,7 @@ class MPCController(Controller):
                                                 and math.isfinite(tightening) and tightening >= 0):
             raise ValueError(f"tightening must be a finite number >= 0, got {tightening!r}")
         self.tightening = float(tightening)
-        self._margin: np.ndarray | None = None
+        self._margin: np.ndarray | list[np.ndarray | None] | None = None  # one, or one per row
         self.state_std: np.ndarray | None = None
         self.model = model
         self._args = dict(horizon=horizon, Q=Q, R=R, P=P, terminal=terminal, solver=solver,
@@ -228,15 +231,15 @@ class MPCController(Controller):
         return xf if xf.has_interior() else None
 
     # -------------------------------------------------------------- solving
-    def _solve_one(self, x0: np.ndarray) -> tuple[np.ndarray, SolveInfo]:
+    def _solve_one(self, x0: np.ndarray, margin: np.ndarray | None) -> tuple[np.ndarray, SolveInfo]:
         model = self.model
-        if self._margin is None and self._shortcut_set is not None and self._shortcut_set.contains(x0):
+        if margin is None and self._shortcut_set is not None and self._shortcut_set.contains(x0):
             # K x0 is admissible here up to round-off (e.g. f = -1e-17 under f >= 0).
             u = np.clip(self.K @ x0, model.u_min, model.u_max)
             return u, SolveInfo("lqr_shortcut", 0, 0.0, False, False, 0.0, True)
         q, b = self._qp.q(x0), self._qp.b(x0)
-        if self._margin is not None:
-            b = b - self._margin
+        if margin is not None:
+            b = b - margin
         r = self._hard.solve_vectors(q, b)
         iters, t = r.iterations, r.solve_time
         if r.ok:
@@ -260,23 +263,32 @@ class MPCController(Controller):
 
         Parameters
         ----------
-        std : array_like (8,) or None
-            Std of the state estimate (m, m/s, rad), e.g. ``BallStateEstimator.std``. None
-            or zeros: no tightening, the exact untightened MPC (the LQR shortcut included,
-            which is skipped while the bounds are tightened: X_f belongs to the full box).
+        std : array_like (8,) or (n, 8), or None
+            Std of the state estimate (m, m/s, rad), e.g. ``BallStateEstimator.std``; (n, 8):
+            one per row of the batches of n states that follow (each row tightened by its own
+            estimate's error, whatever else is in the batch), which then must have n rows.
+            None or zeros: no tightening, the exact untightened MPC (the LQR shortcut
+            included, which is skipped while the bounds are tightened: X_f belongs to the
+            full box).
 
         Raises
         ------
         ValueError
-            If ``std`` is not 8 finite numbers >= 0.
+            If ``std`` is not 8 (or n x 8) finite numbers >= 0.
         """
         if std is None:
             self._margin, self.state_std = None, None
             return
         s = np.asarray(std, dtype=np.float64)
-        if s.shape != (8,) or not (np.isfinite(s).all() and (s >= 0).all()):
-            raise ValueError(f"std must be 8 finite numbers >= 0, got {np.shape(std)} {s!r}")
+        if s.shape[-1:] != (8,) or s.ndim not in (1, 2) or not len(s) or not (
+                np.isfinite(s).all() and (s >= 0).all()):
+            raise ValueError(f"std must be 8 (or n x 8) finite numbers >= 0, got {np.shape(std)} {s!r}")
         self.state_std = s.copy()
+        margins = [self._margin_of(r) for r in np.atleast_2d(s)]
+        self._margin = margins if s.ndim == 2 else margins[0]
+
+    def _margin_of(self, s: np.ndarray) -> np.ndarray | None:
+        """The QP's right-hand-side margin for the std s (8,); None where it is zero."""
         model = self.model
         finite = np.isfinite(model.x_max) & np.isfinite(model.x_min)
         half = np.where(finite, 0.5 * (model.x_max - model.x_min), np.inf)
@@ -284,7 +296,7 @@ class MPCController(Controller):
         hi, lo = np.flatnonzero(np.isfinite(model.x_max)), np.flatnonzero(np.isfinite(model.x_min))
         per_step = np.concatenate([step[hi], step[lo]])  # the row order of build_condensed_qp
         margin = np.concatenate([np.tile(per_step, self.horizon), np.zeros(self._qp.n_terminal)])
-        self._margin = margin if margin.any() else None
+        return margin if margin.any() else None
 
     def reset(self) -> None:
         """Forget the backends' warm starts (DAQP's primal start) between episodes."""
@@ -299,8 +311,12 @@ class MPCController(Controller):
         with self._exclusive():
             out = np.empty((x.shape[0], 3))
             infos = []
+            margins = self._margin if isinstance(self._margin, list) else [self._margin] * x.shape[0]
+            if len(margins) != x.shape[0]:
+                raise ValueError(f"set_state_uncertainty was given {len(margins)} rows' std for a batch "
+                                 f"of {x.shape[0]} states")
             for i in range(x.shape[0]):
-                out[i], info = self._solve_one(x[i])
+                out[i], info = self._solve_one(x[i], margins[i])
                 infos.append(info)
             self.last_info = infos
             return out

@@ -80,9 +80,9 @@ def test_episode_start_restarts_only_the_marked_rows(model):
     x = np.zeros((3, 8))
     wrapped.predict(x, episode_start=True)
     wrapped.predict(x)
-    assert [r.steps for r in wrapped._rows] == [2, 2, 2]
+    assert [r.estimator.steps for r in wrapped._rows] == [2, 2, 2]
     wrapped.predict(x, episode_start=np.array([False, True, False]))
-    assert [r.steps for r in wrapped._rows] == [3, 1, 3]
+    assert [r.estimator.steps for r in wrapped._rows] == [3, 1, 3]
     assert list(wrapped.policy.calls[-1][1]) == [False, True, False]  # passed on to the policy
     with pytest.raises(ValueError, match="episode_start"):
         wrapped.predict(x, episode_start=[True, False])
@@ -95,7 +95,7 @@ def test_a_jump_without_episode_start_starts_a_new_episode(model):
     far = x.copy()
     far[1, 0] = 3.0
     wrapped.predict(far)
-    assert [r.steps for r in wrapped._rows] == [2, 1]
+    assert [r.estimator.steps for r in wrapped._rows] == [2, 1]
     assert list(wrapped.policy.calls[-1][1]) == [False, True]
 
 
@@ -106,7 +106,7 @@ def test_a_shrinking_batch_keeps_each_rows_filter(model):
     wrapped.predict(x, episode_start=True)
     rows = list(wrapped._rows)
     wrapped.predict(x[[0, 2]])  # the middle episode ended
-    assert wrapped._rows == [rows[0], rows[2]] and [r.steps for r in wrapped._rows] == [2, 2]
+    assert wrapped._rows == [rows[0], rows[2]] and [r.estimator.steps for r in wrapped._rows] == [2, 2]
 
 
 def test_the_filters_std_reaches_set_state_uncertainty(model):
