@@ -5,9 +5,10 @@ stds differ, and that bound made a row's result depend on its chunk's other cell
 
 from __future__ import annotations
 
-from map_helpers import SMALL, read_csv, run, untimed
+from map_helpers import read_csv, run, untimed
 
-KW = {"grid": SMALL, "controllers": ["intercept+kf"], "dynamics": ["nonlinear"],
+GRID = "p_z0=-1:1:3,p_x0=-3:3:3,v_bz=2:6:2"  # 18 cells, catches and misses on the nonlinear plant
+KW = {"grid": GRID, "controllers": ["intercept+kf"], "dynamics": ["nonlinear"],
       "env_kwargs": {"world": "onboard"}, "seed": 4}
 
 
