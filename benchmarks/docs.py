@@ -9,7 +9,8 @@ benchmarks.success_map.rules_table`` over both (both catch rules side by side, t
 contact-speed CDF), and the speed scripts with ``--markdown`` into ``results/speed/``.
 The copy takes ``results.md`` and the maps of the compare run (and the rules table of
 the gentle run, where it ran), and the speed scripts' markdown files, into ``docs/generated/``,
-which the results and performance pages include (pymdownx.snippets), copies the maps to
+which the results and performance pages include (pymdownx.snippets), draws the catches
+against compute per step from the compare run's ``summary.json``, copies the maps to
 ``figures/compare_*.png`` (the README's figure), writes the shipped
 agents' records as ``docs/generated/agents.md``, and puts the compare table into the README
 between its ``results`` markers. Nothing is typed by hand: each file
@@ -137,6 +138,12 @@ def copy_outputs(results: Path, docs: Path, readme: Path | None = None, figures:
         dst = out / src.parent.name / src.name
         dst.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(src, dst)
+        written.append(dst)
+    if (compare / "summary.json").is_file():  # catches within eq. 15 against compute per step
+        from .figures.catch_compute import FILE_NAME, plot_catch_vs_compute
+
+        dst = out / compare.name / FILE_NAME
+        plot_catch_vs_compute(json.loads((compare / "summary.json").read_text()), dst)
         written.append(dst)
     gentle = results / "compare-gentle"
     for name in GENTLE_OUTPUTS:  # both rules side by side, where the gentle compare ran

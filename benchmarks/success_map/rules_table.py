@@ -14,9 +14,10 @@ output directories (``episodes.csv``, ``ceiling.csv``) and joined per plant and 
 ``python -m benchmarks.success_map.rules_table PAPER_DIR GENTLE_DIR`` prints the table and
 writes ``contact_speed_cdf.png`` (contact-speed CDF per controller, both plants, both rules)
 into GENTLE_DIR, or where ``--figure`` says. The two runs must be one comparison
-(:func:`check_pair`): the same grid, seed, episodes per cell, plants, controllers and env
-config but for the catch rule, PAPER_DIR without a contact-speed cap and GENTLE_DIR with one;
-else it says which field differs and exits 2.
+(:func:`check_pair`): the same grid, seed, episodes per cell, plants and env config but for
+the catch rule, at least one controller in common, PAPER_DIR without a contact-speed cap and
+GENTLE_DIR with one; else it says which field differs and exits 2. A controller that ran
+under one rule only shows ``-`` under the other.
 """
 
 from __future__ import annotations
@@ -72,8 +73,8 @@ def check_pair(paper_dir: Path, gentle_dir: Path) -> None:
     Raises
     ------
     ValueError
-        If the runs' ``summary.json`` differ in grid, seed, episodes per cell, plants,
-        controllers or an env config field other than ``catch_speed_max``, or if PAPER_DIR
+        If the runs' ``summary.json`` differ in grid, seed, episodes per cell, plants or an
+        env config field other than ``catch_speed_max``, share no controller, or if PAPER_DIR
         has a contact-speed cap or GENTLE_DIR has none (the directories swapped).
     FileNotFoundError
         If a run has no ``summary.json``.
@@ -81,12 +82,15 @@ def check_pair(paper_dir: Path, gentle_dir: Path) -> None:
     paper, gentle = _summary(paper_dir), _summary(gentle_dir)
     same = {"grid": lambda s: s.get("grid", {}).get("spec"), "seed": lambda s: s.get("seed"),
             "episodes_per_cell": lambda s: s.get("episodes_per_cell"),
-            "dynamics": lambda s: s.get("dynamics"),
-            "controllers": lambda s: [c.get("label") for c in s.get("controllers", [])]}
+            "dynamics": lambda s: s.get("dynamics")}
     for name, get in same.items():
         if get(paper) != get(gentle):
             raise ValueError(f"the two runs differ in {name}: {get(paper)!r} in {paper_dir}, "
                              f"{get(gentle)!r} in {gentle_dir}")
+    labels = [[c.get("label") for c in s.get("controllers", [])] for s in (paper, gentle)]
+    if not set(labels[0]) & set(labels[1]):
+        raise ValueError(f"the two runs have no controller in common: {labels[0]!r} in {paper_dir}, "
+                         f"{labels[1]!r} in {gentle_dir}")
     for d, config in paper.get("env_config", {}).items():
         other = gentle.get("env_config", {}).get(d, {})
         for key in sorted(set(config) | set(other)):

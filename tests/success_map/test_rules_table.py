@@ -92,7 +92,7 @@ def test_cli_reads_two_runs(tmp_path, capsys):
 @pytest.mark.parametrize("paper, gentle, says", [
     (_summary(), _summary(2.0, seed=1), "differ in seed"),
     (_summary(), _summary(2.0, grid={"spec": "paper"}), "differ in grid"),
-    (_summary(), _summary(2.0, controllers=[{"label": "mpc"}]), "differ in controllers"),
+    (_summary(), _summary(2.0, controllers=[{"label": "lqr"}]), "no controller in common"),
     (_summary(), {**_summary(2.0), "env_config": {d: {"dt": 0.02, "catch_speed_max": 2.0}
                                                   for d in ("linear", "nonlinear")}}, "linear env's dt"),
     (_summary(2.0), _summary(), "without a contact-speed cap"),  # the directories swapped
@@ -105,6 +105,15 @@ def test_two_runs_that_are_not_one_comparison_are_refused(tmp_path, capsys, pape
     err = capsys.readouterr().err
     assert says in err and len(err.splitlines()) == 1
     assert not (tmp_path / "gentle" / "rules.txt").exists()
+
+
+def test_a_controller_of_one_rule_only_shows_a_dash_under_the_other(tmp_path, capsys):
+    _write(tmp_path / "paper", EPISODES, CEILING)
+    _write(tmp_path / "gentle", [r for r in EPISODES if r["controller"] != "mpc"], CEILING,
+           _summary(2.0, controllers=[{"label": "intercept"}]))
+    assert main([str(tmp_path / "paper"), str(tmp_path / "gentle")]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("linear") and "mpc" in x)
+    assert line.split()[-2:] == ["-", "-"] and "/" in line
 
 
 def test_a_missing_run_is_one_line(tmp_path, capsys):
