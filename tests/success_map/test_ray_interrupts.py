@@ -2,7 +2,8 @@
 starts, just after, and mid-run. Each gives 143 / 130 and the resume line, no Ray stack dump or
 check failure, and no Ray process left (gcs_server, raylet, agents, workers).
 
-Slow (a local Ray starts for each case, 20-60 s on a busy machine); skipped without ray.
+Slow (a local Ray starts for each case, 20-60 s on a busy machine); skipped without ray. The
+"starting" cases skip, saying so, where Ray's start ends before the test sees its processes.
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ def _wait_for(moment: str, proc: subprocess.Popen, err: Path, out: Path) -> None
         if moment == "starting" and STARTED not in text and any("gcs_server" in n for n in
                                                                  _names(descendants(proc.pid))):
             return
+        if moment == "starting" and STARTED in text:
+            # On a quiet machine Ray's start can end between two polls: that moment was not hit
+            # here (the "started" and "running" cases still run); say so, do not pass silently.
+            pytest.skip("Ray's start ended before its processes were seen: the 'starting' moment "
+                        "cannot be hit on this machine")
         if moment == "started" and STARTED in text:
             return
         if moment == "running" and list(out.glob("cells/*.csv")):
